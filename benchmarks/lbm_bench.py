@@ -1,0 +1,325 @@
+"""``demlbm bench lbm``: our D3Q15 kernels against memory bandwidth and against lbmpy, in one run.
+
+What one run does, in this order (nothing is compared across runs):
+
+1. measures the STREAM-copy bandwidth (:mod:`benchmarks.bandwidth`);
+2. times our plain BGK and PSM kernels (70 % FCC bed of spheres) in fp64 and fp32 through
+   ``lbm.solver.FluidSolver`` (:mod:`benchmarks.ours`); MLUPS from the solver's ``'kernel'`` time;
+3. times the peer, lbmpy 2.0 SRT and PSM, same grid, same threads (:mod:`benchmarks.lbmpy_peer`);
+4. computes bytes per update, roofline fractions and peer ratios (:mod:`benchmarks.roofline`);
+5. measures the cost of mapping 10,000 paper-sized spheres onto an 825 x 825 x 16 lattice as a
+   fraction of one PSM step on that lattice.
+
+Run as ``demlbm bench lbm [--json]`` or ``python -m benchmarks.lbm_bench [--json]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import json
+import os
+import platform
+import sys
+import time
+
+import numpy as np
+
+from benchmarks import lbmpy_peer, ours
+from benchmarks.bandwidth import measure_bandwidth
+from benchmarks.packing import fcc_bed, paper_monolayer, solid_indicator
+from benchmarks.roofline import population_bytes, roofline_mlups
+
+DEFAULT_SIDE = 208  # 9.0 M cells: 2.16 GB of fp64 / 1.08 GB of fp32 populations (two grids)
+PEER_KIND = {"bgk": "srt", "psm": "psm"}
+MAPPING_SHAPE = (825, 825, 16)
+
+# Bytes per cell our PSM kernel reads besides the populations (lbm/kernels/psm.py, psm_step):
+# eps (2, nz, ny, nx) float32 + ids (2, nz, ny, nx) int32. Solid velocities are computed from the
+# particle arrays (N x 3, cache resident), not read per cell.
+OUR_PSM_EXTRA = {"eps": 2 * 4, "ids": 2 * 4}
+
+
+def _peer_psm_extra(precision: str) -> dict:
+    """Bytes per cell the lbmpy PSM kernel reads besides the populations: B(1) and u_s(3)."""
+    item = 8 if precision == "fp64" else 4
+    return {"B": item, "u_s": 3 * item}
+
+
+def parse_shape(text: str) -> tuple[int, int, int]:
+    """``"208"`` -> (208, 208, 208); ``"256x256x128"`` -> (256, 256, 128)."""
+    parts = [p for p in text.lower().replace(",", "x").split("x") if p]
+    try:
+        dims = tuple(int(p) for p in parts)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(f"--shape {text!r}: give NX or NXxNYxNZ ({err})") from err
+    if len(dims) == 1:
+        dims = dims * 3
+    if len(dims) != 3 or min(dims) < 4:
+        raise argparse.ArgumentTypeError(f"--shape {text!r}: give NX or NXxNYxNZ, each >= 4")
+    return dims
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="demlbm bench lbm", description=__doc__.splitlines()[0])
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    grid = p.add_mutually_exclusive_group()
+    grid.add_argument("--cells", type=int, help="total cells; the grid is the nearest cube")
+    grid.add_argument("--shape", type=parse_shape, help=f"NX or NXxNYxNZ (default {DEFAULT_SIDE})")
+    p.add_argument("--threads", type=int, default=None, help="threads (default: all numba threads)")
+    p.add_argument("--ranks", type=str, default="1",
+                   help="MPI ranks; this single-process harness measures 1 rank only")
+    p.add_argument("--precisions", default="fp64,fp32", help="comma list of fp64, fp32")
+    p.add_argument("--steps", type=int, default=5, help="time steps per repetition")
+    p.add_argument("--repetitions", type=int, default=3, help="timed repetitions (best is kept)")
+    p.add_argument("--bandwidth-bytes", type=int, default=1 << 30,
+                   help="bytes per array of the copy benchmark (default 1 GiB)")
+    p.add_argument("--no-peer", action="store_true", help="skip lbmpy")
+    p.add_argument("--peer-scalar", action="store_true",
+                   help="also time lbmpy's non-vectorised GenericCPU kernels (README's set-up)")
+    p.add_argument("--no-mapping", action="store_true", help="skip the 10,000-sphere mapping case")
+    p.add_argument("--mapping-shape", type=parse_shape, default=MAPPING_SHAPE,
+                   help="lattice of the mapping case (default 825x825x16)")
+    p.add_argument("--mapping-spheres", type=int, default=10_000)
+    return p
+
+
+def _resolve(args) -> tuple[tuple[int, int, int], int, list[str]]:
+    import numba
+
+    if args.cells is not None:
+        side = max(4, int(round(args.cells ** (1.0 / 3.0))))
+        shape = (side, side, side)
+    else:
+        shape = args.shape or (DEFAULT_SIDE,) * 3
+    threads = args.threads or numba.config.NUMBA_NUM_THREADS
+    if not 1 <= threads <= numba.config.NUMBA_NUM_THREADS:
+        raise SystemExit(f"--threads {threads}: between 1 and {numba.config.NUMBA_NUM_THREADS} "
+                         "(set NUMBA_NUM_THREADS to allow more)")
+    numba.set_num_threads(threads)
+    os.environ["OMP_NUM_THREADS"] = str(threads)
+    ranks = [int(r) for r in args.ranks.split(",") if r.strip()]
+    if ranks != [1]:
+        raise SystemExit(f"--ranks {args.ranks}: only 1 rank is measured by this harness; "
+                         "multi-rank scaling is not implemented yet")
+    precisions = [s.strip() for s in args.precisions.split(",") if s.strip()]
+    for prec in precisions:
+        if prec not in ("fp64", "fp32"):
+            raise SystemExit(f"--precisions: {prec!r} is not fp64 or fp32")
+    return shape, threads, precisions
+
+
+def _ours(shape, precision, kind, steps, reps) -> dict:
+    """Time one of our kernels; frees the solver before returning.
+
+    A kernel that makes the lattice unphysical (``LatticeInstability``: NaN, negative density)
+    is reported with ``mlups = None`` and the solver's message in ``error``, not timed.
+    """
+    from lbm.diagnostics import LatticeInstability
+
+    solver = ours.make_solver(shape, precision)
+    bed = ours.add_bed(solver, shape) if kind == "psm" else None
+    try:
+        res = ours.time_steps(solver, int(np.prod(shape)), steps, reps)
+    except LatticeInstability as err:
+        res = {"mlups": None, "mlups_wall": None, "seconds_per_step": None, "error": str(err)}
+    del solver
+    gc.collect()
+    if bed is not None:
+        res["bed"] = bed
+    return res
+
+
+def _mapping(shape, n_spheres, steps, reps) -> dict:
+    """Cost of ``set_particles`` for the paper's spheres versus one PSM step on ``shape``.
+
+    ``set_particles_s``: best of ``reps`` calls after a warm-up (converts SI, maps the spheres:
+    :func:`lbm.solids.map_spheres`); ``psm_step_s``: the solver's ``'kernel'`` seconds per step.
+    """
+    from lbm.diagnostics import LatticeInstability
+
+    centres, radii = paper_monolayer(n_spheres, shape)
+    args = ours.particle_arrays(centres, radii)
+    solver = ours.make_solver(shape, "fp64")
+    solver.set_particles(*args)  # warm-up: compilation / cache load
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        solver.set_particles(*args)
+        times.append(time.perf_counter() - t0)
+    out = {"shape": list(shape), "spheres": int(n_spheres),
+           "diameter_cells": [float(2 * radii.min()), float(2 * radii.max())],
+           "set_particles_s": min(times)}
+    try:
+        step = ours.time_steps(solver, int(np.prod(shape)), steps, reps)
+    except LatticeInstability as err:
+        out.update(psm_step_s=None, psm_step_wall_s=None, mapping_fraction_of_step=None,
+                   error=str(err))
+        return out
+    finally:
+        del solver
+        gc.collect()
+    step_s = step["seconds_per_step"].get("kernel") or step["seconds_per_step"]["wall"]
+    out.update(psm_step_s=step_s, psm_step_wall_s=step["seconds_per_step"]["wall"],
+               mapping_fraction_of_step=out["set_particles_s"] / step_s)
+    return out
+
+
+def _machine() -> dict:
+    return {"cpu": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+            "loadavg": list(os.getloadavg()), "python": platform.python_version(),
+            "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+
+
+def run(args) -> dict:
+    """Run every measurement of one benchmark and return the report (JSON-serialisable)."""
+    shape, threads, precisions = _resolve(args)
+    cells = int(np.prod(shape))
+    report = {"shape": list(shape), "cells": cells, "threads": threads, "ranks": [1],
+              "machine_start": _machine()}
+    bw = measure_bandwidth(args.bandwidth_bytes, repetitions=10)
+    report["bandwidth_gb_s"] = bw["copy_gb_s"]
+    report["bandwidth"] = bw
+    use_peer = not args.no_peer and lbmpy_peer.available()
+    report["peer"] = lbmpy_peer.peer_config(threads) if use_peer else None
+    solid = None
+    if use_peer:
+        centres, radius = fcc_bed(shape)
+        solid = solid_indicator(shape, centres, radius)
+
+    kernels = []
+    for prec in precisions:
+        for kind in ("bgk", "psm"):
+            mine = _ours(shape, prec, kind, args.steps, args.repetitions)
+            extra = OUR_PSM_EXTRA if kind == "psm" else {}
+            nbytes = population_bytes(prec, write_allocate=False) + sum(extra.values())
+            roof = roofline_mlups(bw["copy_gb_s"], nbytes)
+            entry = {"name": kind, "precision": prec, "mlups": mine["mlups"],
+                     "mlups_wall": mine["mlups_wall"], "bytes_per_update": nbytes,
+                     "bytes_per_update_with_write_allocate":
+                         population_bytes(prec, write_allocate=True) + sum(extra.values()),
+                     "extra_bytes_read": extra,
+                     "roofline_mlups": roof,
+                     "roofline_fraction": _ratio(mine["mlups"], roof),
+                     "seconds_per_step": mine["seconds_per_step"]}
+            for key in ("bed", "error"):
+                if key in mine:
+                    entry[key] = mine[key]
+            entry.update(_peer_entry(kind, prec, shape, threads, args, solid, bw, mine["mlups"])
+                         if use_peer else {"peer_mlups": None, "peer_ratio": None})
+            kernels.append(entry)
+    report["kernels"] = kernels
+    if not args.no_mapping:
+        report["mapping"] = _mapping(args.mapping_shape, args.mapping_spheres, 2, 2)
+        report["mapping_fraction_of_step"] = report["mapping"]["mapping_fraction_of_step"]
+    else:
+        report["mapping_fraction_of_step"] = None
+    report["targets"] = targets(kernels)
+    report["machine_end"] = _machine()
+    report["conventions"] = {
+        "mlups": "cells * steps / seconds / 1e6; ours: solver.time_split['kernel'], best of "
+                 "repetitions after a warm-up step; peer: kernel call only",
+        "bandwidth_gb_s": "numba prange copy with ordinary stores, (bytes read + written) / s, "
+                          "best of 10, arrays of bandwidth.array_bytes each",
+        "bytes_per_update": "STREAM convention like the bandwidth: 15 pdfs read + 15 written "
+                            "(240 B fp64, 120 B fp32) + per-cell solid data read by the PSM "
+                            "kernel; the write-allocate is paid but not counted on both sides",
+    }
+    return report
+
+
+def _peer_entry(kind, prec, shape, threads, args, solid, bw, our_mlups) -> dict:
+    peer_kind = PEER_KIND[kind]
+    res = lbmpy_peer.time_peer(peer_kind, prec, shape, threads, args.steps, args.repetitions,
+                               vectorize=True, solid=solid if peer_kind == "psm" else None)
+    gc.collect()
+    extra = _peer_psm_extra(prec) if peer_kind == "psm" else {}
+    nbytes = population_bytes(prec, write_allocate=False) + sum(extra.values())
+    out = {"peer_name": f"lbmpy {peer_kind}", "peer_mlups": res["mlups"],
+           "peer_ratio": _ratio(our_mlups, res["mlups"]),
+           "peer_mlups_with_ghost_copy": res["mlups_with_ghost_copy"],
+           "peer_bytes_per_update": nbytes,
+           "peer_roofline_fraction": res["mlups"] / roofline_mlups(bw["copy_gb_s"], nbytes)}
+    if args.peer_scalar:
+        scalar = lbmpy_peer.time_peer(peer_kind, prec, shape, threads, args.steps,
+                                      args.repetitions, vectorize=False,
+                                      solid=solid if peer_kind == "psm" else None)
+        gc.collect()
+        out["peer_scalar_mlups"] = scalar["mlups"]
+        out["peer_scalar_ratio"] = _ratio(our_mlups, scalar["mlups"])
+    return out
+
+
+def _ratio(a, b):
+    """a / b, or None when either was not measured."""
+    return None if a is None or b is None else a / b
+
+
+def _find(kernels, name, prec):
+    for k in kernels:
+        if k["name"] == name and k["precision"] == prec:
+            return k
+    return None
+
+
+def targets(kernels) -> list[dict]:
+    """The project's performance targets, evaluated on this run (``met`` is None if not measured)."""
+    out = []
+
+    def add(what, value, goal):
+        out.append({"target": what, "value": value, "goal": goal,
+                    "met": None if value is None else bool(value >= goal)})
+
+    psm64, bgk64 = _find(kernels, "psm", "fp64"), _find(kernels, "bgk", "fp64")
+    add("psm fp64 roofline_fraction", psm64 and psm64["roofline_fraction"], 0.60)
+    add("psm fp64 / lbmpy psm fp64", psm64 and psm64.get("peer_ratio"), 2.0)
+    add("bgk fp64 / lbmpy srt fp64", bgk64 and bgk64.get("peer_ratio"), 1.3)
+    for name in ("bgk", "psm"):
+        k64, k32 = _find(kernels, name, "fp64"), _find(kernels, name, "fp32")
+        add(f"{name} fp32 / {name} fp64", _ratio(k32["mlups"], k64["mlups"]) if k64 and k32 else None,
+            1.8)
+    return out
+
+
+def format_table(report: dict) -> str:
+    """Human-readable summary of :func:`run`'s report."""
+    lines = [f"grid {report['shape']} = {report['cells'] / 1e6:.2f} M cells, "
+             f"{report['threads']} threads, copy bandwidth {report['bandwidth_gb_s']:.1f} GB/s "
+             f"(memcpy {report['bandwidth']['memcpy_gb_s']:.1f})",
+             f"{'kernel':6} {'prec':5} {'MLUPS':>7} {'B/upd':>6} {'roofline':>8} {'frac':>5} "
+             f"{'peer':>7} {'ratio':>6}"]
+    for k in report["kernels"]:
+        peer = "-" if k["peer_mlups"] is None else f"{k['peer_mlups']:.1f}"
+        ratio = "-" if k["peer_ratio"] is None else f"{k['peer_ratio']:.2f}"
+        if k["mlups"] is None:
+            lines.append(f"{k['name']:6} {k['precision']:5} not timed: {k.get('error')}"
+                         f" (peer {peer} MLUPS)")
+            continue
+        lines.append(f"{k['name']:6} {k['precision']:5} {k['mlups']:7.1f} "
+                     f"{k['bytes_per_update']:6d} {k['roofline_mlups']:8.1f} "
+                     f"{k['roofline_fraction']:5.2f} {peer:>7} {ratio:>6}")
+    if report.get("mapping"):
+        m = report["mapping"]
+        frac = m["mapping_fraction_of_step"]
+        lines.append(f"mapping {m['spheres']} spheres on {m['shape']}: {m['set_particles_s']:.3f} s"
+                     + (f" = {frac:.2f} of a PSM step ({m['psm_step_s']:.3f} s)"
+                        if frac is not None else f"; PSM step not timed: {m.get('error')}"))
+    for t in report["targets"]:
+        value = "n/a" if t["value"] is None else f"{t['value']:.2f}"
+        lines.append(f"target {t['target']:32} {value:>6} >= {t['goal']:.2f}  "
+                     f"{'met' if t['met'] else ('not met' if t['met'] is False else '-')}")
+    lines.append(f"load average start {report['machine_start']['loadavg']} "
+                 f"end {report['machine_end']['loadavg']}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``demlbm bench lbm``; returns the process exit code."""
+    args = build_parser().parse_args(sys.argv[1:] if argv is None else argv)
+    report = run(args)
+    print(json.dumps(report, indent=2) if args.json else format_table(report))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,203 @@
+"""The peer: lbmpy 2.0 / pystencils 2.0 D3Q15 kernels on the CPU with OpenMP.
+
+Configuration (the same for every kernel; reported in the JSON by :func:`peer_config`):
+
+* ``LBMConfig(stencil=D3Q15, method=SRT, relaxation_rate=omega (symbol), compressible=True)``,
+  lbmpy's defaults otherwise (``zero_centered=True``: populations stored as ``f - w_i``).
+* PSM: ``psm_config=PSMConfig(fraction_field=B(1), object_velocity_field=u_s(3))``, one particle
+  per cell, ``solid_collision=1``: the branch-free kernel of ``create_lb_update_rule`` (lbmpy 2.0
+  has no branching ``create_psm_update_rule``). It reads 1 + 3 values per cell besides the pdfs.
+* Two pdf fields ``src``/``dst`` (pull, stream-collide fused), ``layout="fzyx"`` (x innermost),
+  one ghost layer; the periodic ghost copy is done here (numba, parallel over q) (:func:`periodic_ghost_copy`),
+  timed separately and reported both ways.
+* ``CreateKernelConfig(target=X86_AVX512 (or X86_AVX / GenericCPU, best available),
+  cpu.openmp.enable, num_threads=T, cpu.vectorize.enable, assume_inner_stride_one)``; pystencils'
+  JIT compiles with ``g++ -Ofast -march=native -fopenmp``. ``vectorize=False`` gives the
+  ``GenericCPU`` (compiler auto-vectorised) kernel, the configuration of the README's figures.
+
+lbmpy is an optional extra (``pip install '.[bench]'``); :func:`available` says whether it imports.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import time
+
+import numba
+import numpy as np
+
+Q = 15
+DTYPE = {"fp64": "float64", "fp32": "float32"}
+
+
+def available() -> bool:
+    """True when lbmpy and pystencils are importable."""
+    return all(importlib.util.find_spec(m) is not None for m in ("lbmpy", "pystencils"))
+
+
+def _vector_target(ps):
+    """Widest x86 SIMD target this CPU supports, read from /proc/cpuinfo (no py-cpuinfo needed)."""
+    with open("/proc/cpuinfo", encoding="ascii", errors="replace") as fh:
+        flags = set()
+        for line in fh:
+            if line.startswith("flags"):
+                flags = set(line.split(":", 1)[1].split())
+                break
+    if "avx512f" in flags:
+        return ps.Target.X86_AVX512
+    if {"avx", "avx2"} <= flags:
+        return ps.Target.X86_AVX
+    return ps.Target.GenericCPU
+
+
+def peer_config(threads: int, vectorize: bool = True) -> dict:
+    """Description of how the peer kernels are generated (for the JSON report)."""
+    import lbmpy
+    import pystencils as ps
+
+    target = _vector_target(ps) if vectorize else ps.Target.GenericCPU
+    return {
+        "lbmpy": lbmpy.__version__,
+        "pystencils": ps.__version__,
+        "stencil": "D3Q15",
+        "srt": "LBMConfig(method=SRT, compressible=True, zero_centered=True)",
+        "psm": "PSMConfig(fraction_field=B(1), object_velocity_field=u_s(3), solid_collision=1), "
+               "branch-free, 1 particle per cell",
+        "layout": "fzyx, 1 ghost layer, two pdf fields (pull)",
+        "target": target.name,
+        "vectorize": bool(vectorize),
+        "openmp_threads": int(threads),
+        "compiler": "g++ -Ofast -march=native -fopenmp (pystencils 2.0 JIT default)",
+        "ghost_copy": "numba periodic copy of all 6 faces, timed apart; peer_mlups excludes it",
+    }
+
+
+def build_kernel(kind: str, precision: str, threads: int, vectorize: bool = True):
+    """Generate and compile one peer kernel; returns ``(kernel, seconds spent generating)``.
+
+    ``kind`` is ``"srt"`` or ``"psm"``; ``precision`` ``"fp64"`` or ``"fp32"``. The kernel is called
+    as ``kernel(src=..., dst=..., omega=...)`` (+ ``B=..., us=...`` for PSM) on arrays from
+    :func:`allocate`.
+    """
+    import pystencils as ps
+    import sympy as sp
+    from lbmpy import LBMConfig, LBMOptimisation, LBStencil, Method, Stencil, create_lb_function
+    from lbmpy.partially_saturated_cells import PSMConfig
+
+    if kind not in ("srt", "psm"):
+        raise ValueError(f"kind={kind!r}: choose 'srt' or 'psm'")
+    dtype = DTYPE[precision]
+    t0 = time.perf_counter()
+    stencil = LBStencil(Stencil.D3Q15)
+    src = ps.fields(f"src({Q}): {dtype}[3D]", layout="fzyx")
+    dst = ps.fields(f"dst({Q}): {dtype}[3D]", layout="fzyx")
+    psm = None
+    if kind == "psm":
+        frac = ps.fields(f"B(1): {dtype}[3D]", layout="fzyx")
+        u_s = ps.fields(f"us(3): {dtype}[3D]", layout="fzyx")
+        psm = PSMConfig(fraction_field=frac, object_velocity_field=u_s)
+    target = _vector_target(ps) if vectorize else ps.Target.GenericCPU
+    config = ps.CreateKernelConfig(target=target, default_dtype=dtype)
+    config.cpu.openmp.enable = True
+    config.cpu.openmp.num_threads = int(threads)
+    if vectorize and target != ps.Target.GenericCPU:
+        config.cpu.vectorize.enable = True
+        config.cpu.vectorize.assume_inner_stride_one = True
+    lbm_config = LBMConfig(stencil=stencil, method=Method.SRT, relaxation_rate=sp.Symbol("omega"),
+                           compressible=True, psm_config=psm)
+    lbm_opt = LBMOptimisation(symbolic_field=src, symbolic_temporary_field=dst)
+    kernel = create_lb_function(lbm_config=lbm_config, lbm_optimisation=lbm_opt, config=config)
+    return kernel, time.perf_counter() - t0
+
+
+def _fzyx(shape_with_ghosts: tuple[int, int, int], q: int, dtype) -> np.ndarray:
+    """Zeroed array indexed [x, y, z, q] with x innermost in memory (pystencils ``fzyx``)."""
+    nx, ny, nz = shape_with_ghosts
+    return np.zeros((q, nz, ny, nx), dtype=dtype).transpose(3, 2, 1, 0)
+
+
+def allocate(kind: str, precision: str, shape: tuple[int, int, int],
+             solid: np.ndarray | None = None) -> dict:
+    """Fields for one peer kernel on ``shape`` interior cells (+1 ghost layer each side).
+
+    ``src``/``dst``: (nx+2, ny+2, nz+2, 15) zero-centred pdfs, zero = rest at rho = 1.
+    PSM: ``B`` (…, 1) solid fraction (from ``solid``, shape ``shape``, in [0, 1]) and ``us`` (…, 3)
+    solid velocity (lattice units, 1e-3 in x inside solids). Values do not change the speed of
+    this branch-free kernel; they are realistic so no denormals or NaNs appear.
+    """
+    dtype = np.dtype(DTYPE[precision])
+    g = tuple(n + 2 for n in shape)
+    fields = {"src": _fzyx(g, Q, dtype), "dst": _fzyx(g, Q, dtype)}
+    if kind == "psm":
+        frac = _fzyx(g, 1, dtype)
+        u_s = _fzyx(g, 3, dtype)
+        if solid is not None:
+            frac[1:-1, 1:-1, 1:-1, 0] = solid
+            u_s[1:-1, 1:-1, 1:-1, 0] = 1e-3 * solid
+        fields["B"], fields["us"] = frac, u_s
+    return fields
+
+
+@numba.njit(parallel=True, cache=True)
+def periodic_ghost_copy(f: np.ndarray) -> None:
+    """Fill the ghost layer of ``f`` [x, y, z, q] periodically, all q, in parallel over q.
+
+    x faces first, then y faces (over the full x range, ghosts included), then z faces (full x
+    and y ranges), so edges and corners are filled too. Moves 2 * 6 faces * q values.
+    """
+    nx, ny, nz, nq = f.shape
+    for c in numba.prange(nq):
+        for k in range(nz):
+            for j in range(ny):
+                f[0, j, k, c] = f[nx - 2, j, k, c]
+                f[nx - 1, j, k, c] = f[1, j, k, c]
+        for k in range(nz):
+            for i in range(nx):
+                f[i, 0, k, c] = f[i, ny - 2, k, c]
+                f[i, ny - 1, k, c] = f[i, 1, k, c]
+        for j in range(ny):
+            for i in range(nx):
+                f[i, j, 0, c] = f[i, j, nz - 2, c]
+                f[i, j, nz - 1, c] = f[i, j, 1, c]
+
+
+def time_peer(kind: str, precision: str, shape: tuple[int, int, int], threads: int,
+              steps: int = 5, repetitions: int = 3, vectorize: bool = True,
+              solid: np.ndarray | None = None) -> dict:
+    """MLUPS of one peer kernel: best repetition of ``steps`` steps, after one warm-up step.
+
+    Returns ``mlups`` (kernel only), ``mlups_with_ghost_copy`` (kernel + numba periodic copy,
+    same repetition), ``ghost_copy_fraction`` and ``generate_s`` (code generation + compile).
+    MLUPS = interior cells * steps / seconds / 1e6.
+    """
+    kernel, gen_s = build_kernel(kind, precision, threads, vectorize)
+    fields = allocate(kind, precision, shape, solid)
+    cells = int(np.prod(shape))
+    args = {k: v for k, v in fields.items() if k not in ("src", "dst")}
+    src, dst = fields["src"], fields["dst"]
+    periodic_ghost_copy(src)  # warm-up: compile / load the copy
+    kernel(src=src, dst=dst, omega=1.0 / 0.8, **args)  # warm-up (first touch, loader)
+    best_kernel, best_total = np.inf, np.inf
+    for _ in range(repetitions):
+        t_kernel = t_copy = 0.0
+        for _ in range(steps):
+            t0 = time.perf_counter()
+            periodic_ghost_copy(src)
+            t1 = time.perf_counter()
+            kernel(src=src, dst=dst, omega=1.0 / 0.8, **args)
+            t2 = time.perf_counter()
+            t_copy += t1 - t0
+            t_kernel += t2 - t1
+            src, dst = dst, src
+        if t_kernel < best_kernel:
+            best_kernel, best_total = t_kernel, t_kernel + t_copy
+    if not np.isfinite(np.asarray(src[1:-1, 1:-1, 1:-1, :3], dtype=np.float64)).all():
+        raise FloatingPointError(f"peer {kind} {precision}: non-finite populations after the run")
+    return {
+        "mlups": cells * steps / best_kernel / 1e6,
+        "mlups_with_ghost_copy": cells * steps / best_total / 1e6,
+        "ghost_copy_fraction": (best_total - best_kernel) / best_total,
+        "generate_s": gen_s,
+        "steps": int(steps),
+        "repetitions": int(repetitions),
+    }

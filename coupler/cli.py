@@ -1,0 +1,223 @@
+"""The ``demlbm`` command: one subcommand per experiment or tool.
+
+Every experiment takes a TOML file in SI units (see ``examples/``); the
+heavy imports happen inside the subcommand so that ``demlbm info`` works even
+when a dependency is missing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _print_json(obj: dict) -> None:
+    print(json.dumps(obj, indent=2, sort_keys=False, default=float))
+
+
+def _cmd_info(args: argparse.Namespace) -> int:
+    from coupler.info import collect_info, format_info
+
+    report = collect_info()
+    if args.json:
+        _print_json(report)
+    else:
+        print(format_info(report))
+    return 0 if report["ok"] else 1
+
+
+def _validation_cases() -> dict:
+    """All validation cases by name: DEM contact checks and LBM cases."""
+    from coupler.contact_checks import CASES as CONTACT_CASES
+    from lbm.validation import CASES as LBM_CASES
+
+    return {**CONTACT_CASES, **LBM_CASES}
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from coupler.validation_report import format_result
+
+    cases = _validation_cases()
+    names = list(cases) if args.case == "all" else [args.case]
+    unknown = [n for n in names if n not in cases]
+    if unknown:
+        print(
+            f"demlbm validate: unknown case {unknown[0]!r}; choose one of: all, "
+            + ", ".join(sorted(cases)),
+            file=sys.stderr,
+        )
+        return 2
+    options = {}
+    if args.solid_fraction is not None:
+        options["solid_fraction"] = args.solid_fraction
+    if args.cells_per_diameter is not None:
+        options["cells_per_diameter"] = args.cells_per_diameter
+    if options and names != ["drag"]:
+        print("demlbm validate: --solid-fraction/--cells-per-diameter apply to 'drag' only",
+              file=sys.stderr)
+        return 2
+    results = [cases[name](reduced=args.reduced, **options) for name in names]
+    if args.json:
+        payload = results[0].to_dict() if len(results) == 1 else {
+            "case": "all",
+            "passed": all(r.passed for r in results),
+            "results": [r.to_dict() for r in results],
+        }
+        _print_json(payload)
+    else:
+        for result in results:
+            print(format_result(result))
+    return 0 if all(r.passed for r in results) else 1
+
+
+def _cmd_prepare(args: argparse.Namespace) -> int:
+    from coupler.config import load_config
+    from coupler.prepare import run_prepare
+
+    summary = run_prepare(load_config(args.config), json_summary=args.json)
+    if args.json:
+        _print_json(summary)
+    return 0
+
+
+def _cmd_biaxial(args: argparse.Namespace) -> int:
+    from coupler.config import load_config
+
+    config = load_config(args.config)
+    if args.mode == "coupled":
+        from coupler.undrained import run_undrained_biaxial
+
+        summary = run_undrained_biaxial(config, restart=args.restart)
+    else:
+        from coupler.biaxial import run_biaxial
+
+        summary = run_biaxial(config, mode=args.mode)
+    if args.json:
+        _print_json(summary)
+    return 0
+
+
+def _cmd_bvalue(args: argparse.Namespace) -> int:
+    from coupler.bvalue import run_bvalue_sweep
+    from coupler.config import load_config
+
+    summary = run_bvalue_sweep(load_config(args.config), compressibilities=args.compressibility)
+    if args.json:
+        _print_json(summary)
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from coupler.compare import run_comparison
+    from coupler.config import load_config
+
+    summary = run_comparison(load_config(args.config), compressibilities=args.compressibility)
+    if args.json:
+        _print_json(summary)
+    return 0
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from coupler.plots import plot_result
+
+    for path in plot_result(Path(args.result)):
+        print(path)
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from coupler.demo import run_demo
+
+    return run_demo(Path(args.config))
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from benchmarks.lbm_bench import main as bench_lbm
+
+    if args.target != "lbm":
+        print(f"demlbm bench: unknown target {args.target!r}; choose 'lbm'", file=sys.stderr)
+        return 2
+    return bench_lbm(args.rest)
+
+
+def _compressibility_list(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(
+            f"--compressibility expects comma-separated numbers in 1/Pa, e.g. 9.65e-7,2.7e-6 ({err})"
+        ) from err
+    if not values or any(v <= 0 for v in values):
+        raise argparse.ArgumentTypeError("--compressibility values must be positive (1/Pa)")
+    return values
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="demlbm",
+        description="Coupled DEM-LBM simulator of the undrained biaxial test (Johnson et al.).",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("info", help="versions of LIGGGHTS, numba, numpy, MPI; what is missing")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_info)
+
+    p = sub.add_parser("validate", help="run a validation case against its reference")
+    p.add_argument("case", help="case name, or 'all'")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--reduced", action="store_true", help="small, fast version of the case")
+    p.add_argument("--solid-fraction", type=float, default=None, help="drag case only")
+    p.add_argument("--cells-per-diameter", type=float, default=None, help="drag case only")
+    p.set_defaults(func=_cmd_validate)
+
+    p = sub.add_parser("prepare", help="prepare and consolidate a specimen")
+    p.add_argument("config")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_prepare)
+
+    p = sub.add_parser("biaxial", help="biaxial test: DEM-CV, drained, or coupled undrained")
+    p.add_argument("config")
+    p.add_argument("--mode", choices=["cv", "drained", "coupled"], required=True)
+    p.add_argument("--restart", action="store_true", help="continue from the last checkpoint")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_biaxial)
+
+    p = sub.add_parser("bvalue", help="Skempton B-value test of the saturated specimen")
+    p.add_argument("config")
+    p.add_argument("--compressibility", type=_compressibility_list, default=None,
+                   help="comma-separated fluid compressibilities in 1/Pa (default: the paper's five)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_bvalue)
+
+    p = sub.add_parser("compare", help="DEM-CV and DEM-LBM side by side (Figs. 5-9)")
+    p.add_argument("config")
+    p.add_argument("--compressibility", type=_compressibility_list, default=None)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_cmd_compare)
+
+    p = sub.add_parser("plot", help="redraw the figures of a result file")
+    p.add_argument("result")
+    p.set_defaults(func=_cmd_plot)
+
+    p = sub.add_parser("demo", help="the small demo case end to end")
+    p.add_argument("--config", default=str(Path(__file__).resolve().parent.parent
+                                           / "examples" / "demo.toml"))
+    p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("bench", help="performance benchmarks (JSON)")
+    p.add_argument("target", help="'lbm'")
+    p.add_argument("rest", nargs=argparse.REMAINDER, help="options of the benchmark")
+    p.set_defaults(func=_cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

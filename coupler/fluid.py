@@ -1,0 +1,161 @@
+"""The lattice of a coupled run: units, box, platens, and the checks made before it starts.
+
+Everything that crosses between LIGGGHTS (SI) and the lattice goes through the run's one
+:class:`lbm.units.UnitConverter`; this module builds it from ``[fluid]`` (Eqs. 14, 19),
+sizes the lattice box around the specimen, hands the platens to the solver, and reads
+the fluid's force on each platen back as the compressive normal force the platen
+controller adds to the particles' force.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import warnings
+
+import numpy as np
+
+from coupler.config import Config, ConfigError
+from coupler.platens import NAMES, Platens
+from lbm.lattice import CS2
+from lbm.solver import FluidSolver, PlatenState
+from lbm.units import UnitConverter
+
+TAU_RANGE = (0.5 + 1e-3, 5.0)
+"""BGK relaxation times accepted: above 0.5 (positive viscosity, Eq. 14); beyond ~5 the
+halfway bounce-back wall slips noticeably (its error grows like (tau - 1/2)^2)."""
+TAU_WARN = (0.55, 3.0)
+"""Outside this range the run is allowed, with a warning (stability / wall accuracy)."""
+MIN_CELLS_PER_DIAMETER = 6.0
+"""The paper's resolution (Section 3): at least 6 lattice cells per smallest diameter."""
+BEHIND_PLATEN_CELLS = 3
+"""Lattice cells kept behind every platen at its farthest position."""
+
+
+def fluid_units(config: Config, compressibility: float | None = None) -> UnitConverter:
+    """The unit converter of ``[fluid]``, or of ``compressibility`` (1/Pa) if given (Eq. 19)."""
+    fl = config.fluid
+    nu = fl.viscosity / fl.density
+    beta = compressibility if compressibility is not None else fl.compressibility
+    try:
+        if beta is not None:
+            units = UnitConverter.from_compressibility(fl.dx, nu, fl.density, beta)
+        else:
+            units = UnitConverter.from_tau(fl.dx, nu, fl.density, fl.tau)
+    except ValueError as err:
+        key = "compressibility" if beta is not None else "tau"
+        raise ConfigError(f"[fluid] {key}: {err}") from err
+    return units
+
+
+def slab_cells(config: Config) -> int:
+    """Lattice cells across the periodic slab: its thickness must be a whole number of dx."""
+    cells = config.specimen.thickness / config.fluid.dx
+    n = round(cells)
+    if n < 1 or abs(cells - n) > 1e-6 * cells:
+        raise ConfigError(
+            f"[specimen] thickness_factor = {config.specimen.thickness_factor}: the slab "
+            f"thickness {config.specimen.thickness:.6e} m is {cells:.4f} cells of [fluid] dx = "
+            f"{config.fluid.dx:.6e} m, not a whole number; choose thickness_factor = "
+            f"{math.ceil(cells) * config.fluid.dx / config.specimen.max_diameter:.6f}"
+        )
+    return n
+
+
+def lattice_box(
+    config: Config, walls, axial_strain: float
+) -> tuple[tuple[int, int, int], tuple[float, float, float]]:
+    """Lattice ``shape`` (nx, ny, nz) and SI ``origin`` of its lower corner.
+
+    The box holds the platens at ``walls`` (x_left, x_right, y_bottom, y_top) and where the
+    side platens go when the specimen is shortened by ``axial_strain`` at constant area
+    (width x 1/(1 - strain)), with ``BEHIND_PLATEN_CELLS`` cells to spare behind each.
+    The slab's lower z face is at z = 0 (the specimen's periodic box starts there).
+    """
+    dx = config.fluid.dx
+    x0, x1, y0, y1 = walls
+    width = x1 - x0
+    spread = 0.5 * width * (1.0 / (1.0 - axial_strain) - 1.0)
+    pad = BEHIND_PLATEN_CELLS * dx
+    lo_x, hi_x = x0 - spread - pad, x1 + spread + pad
+    lo_y, hi_y = y0 - pad, y1 + pad
+    nx = math.ceil((hi_x - lo_x) / dx)
+    ny = math.ceil((hi_y - lo_y) / dx)
+    return (nx, ny, slab_cells(config)), (lo_x, lo_y, 0.0)
+
+
+def platen_state(platens: Platens) -> PlatenState:
+    """Positions (m) and signed velocities (m/s, along +x / +y) of the four platens, in the
+    solver's order x-min, x-max, y-min, y-max (= ``NAMES``)."""
+    p = platens.platens
+    return PlatenState(
+        position=np.array([p[n].position for n in NAMES]),
+        velocity=np.array([p[n].inward * p[n].speed for n in NAMES]),
+    )
+
+
+def fluid_normal_forces(solver: FluidSolver, platens: Platens) -> dict[str, float]:
+    """Compressive normal force (N) of the fluid on each platen, relative to the reference
+    pressure: ``N = -(F . n_in)`` as for the particles' force (:mod:`coupler.platens`)."""
+    forces = solver.platen_forces_si()
+    return {
+        n: -float(forces[k, platens.platens[n].axis]) * platens.platens[n].inward
+        for k, n in enumerate(NAMES)
+    }
+
+
+def make_solver(
+    config: Config, units: UnitConverter, platens: Platens, axial_strain: float
+) -> FluidSolver:
+    """The run's :class:`lbm.solver.FluidSolver` with the platens in place."""
+    shape, origin = lattice_box(config, platens.walls, axial_strain)
+    solver = FluidSolver(shape=shape, units=units, origin=origin, precision="fp64", walls=True)
+    solver.set_platens(platen_state(platens))
+    return solver
+
+
+def check_parameters(
+    config: Config, units: UnitConverter, dem_dt: float, max_solid_speed: float
+) -> list[str]:
+    """Checks before anything runs; errors raise :class:`ConfigError` naming the key,
+    warnings are returned (and printed to stderr).
+
+    ``max_solid_speed`` (m/s) is the largest platen or particle speed expected.
+    """
+    notes = []
+    tau = units.tau
+    key = "compressibility" if config.fluid.compressibility is not None else "tau"
+    if not TAU_RANGE[0] <= tau <= TAU_RANGE[1]:
+        raise ConfigError(
+            f"[fluid] {key}: gives tau = {tau:.4f}, outside the stable range "
+            f"{TAU_RANGE}; change [fluid] {key} or dx"
+        )
+    if not TAU_WARN[0] <= tau <= TAU_WARN[1]:
+        notes.append(
+            f"[fluid] {key}: tau = {tau:.4f} is outside {TAU_WARN}; expect "
+            "instability (low tau) or wall slip (high tau)"
+        )
+    mach = units.velocity_to_lu(max_solid_speed) / math.sqrt(CS2)
+    if mach > config.coupling.mach_limit:
+        raise ConfigError(
+            f"[coupling] mach_limit = {config.coupling.mach_limit}: the fastest solid "
+            f"({max_solid_speed:.3e} m/s) moves at lattice Mach {mach:.3f}; lower "
+            "[biaxial] platen_velocity / inertial_number or increase [fluid] tau"
+        )
+    cells = config.specimen.min_diameter / config.fluid.dx
+    if cells < MIN_CELLS_PER_DIAMETER:
+        raise ConfigError(
+            f"[fluid] dx = {config.fluid.dx:.4e}: only {cells:.2f} cells per smallest "
+            f"diameter; at least {MIN_CELLS_PER_DIAMETER:g} are needed (dx <= "
+            f"{config.specimen.min_diameter / MIN_CELLS_PER_DIAMETER:.4e} m)"
+        )
+    if dem_dt > config.timestep * (1 + 1e-12):
+        raise ConfigError(
+            f"[dem] timestep: the DEM step {dem_dt:.4e} s exceeds the safe "
+            f"step {config.timestep:.4e} s (Eqs. 25-26)"
+        )
+    slab_cells(config)
+    for note in notes:
+        warnings.warn(note, stacklevel=2)
+        print(f"warning: {note}", file=sys.stderr)
+    return notes

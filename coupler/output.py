@@ -1,0 +1,179 @@
+"""HDF5 result files: one per run (specimen preparation or biaxial test).
+
+Layout (SI units; compression positive; 2D tensors are (.., 2, 2) with 0 = x, 1 = y)::
+
+    /                      attrs: kind ("specimen" | "biaxial" | ...), mode ("cv", "drained",
+                           ...), config (the run's Config as JSON), created (UTC ISO time)
+    /particles/            the final (specimen: consolidated) state, rows sorted by atom ID
+        ids (N,) int64, positions (N,3) m, velocities (N,3) m/s,
+        angular_velocities (N,3) rad/s, radii (N,) m, masses (N,) kg,
+        stress (N,2,2) Pa          particle stress, Eq. (9)
+    /walls/
+        names (4,) str             left, right, bottom, top
+        positions (4,) m           inner faces: x_left, x_right, y_bottom, y_top
+    /timeseries/<column> (n,)      one resizable 1-D dataset per column, appended and
+                                   flushed sample by sample (a killed run keeps its data);
+                                   columns written by the biaxial test: time, step,
+                                   axial_strain, lateral_strain, volumetric_strain,
+                                   width, height, area, area_change_rel,
+                                   sxx, syy, sxy (contact stress, Eq. 10), p, q, ratio,
+                                   wall_sxx, wall_syy, wall_p, wall_q, stress_agreement_rel,
+                                   coordination, inertial_number, kinetic_energy,
+                                   position_/speed_/force_/external_force_/stress_<platen>;
+                                   callers may add any further column (NaN-padded).
+    /snapshots/<nnn>/          attrs: axial_strain, time; datasets as in /particles plus
+                                   stress (N,2,2) Pa; <nnn> = 000, 001, ...
+    /summary                   attrs: the run's summary (the dict the command returns)
+
+A specimen file also holds, in ``/`` attrs: porosity, confining_stress (Pa),
+compressibility_drained (C_s, 1/Pa), thickness (m), timestep (s), restart (path of the
+LIGGGHTS restart file, relative to the HDF5 file) and the equilibrium measures.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+PARTICLE_FIELDS = (
+    "ids",
+    "positions",
+    "velocities",
+    "angular_velocities",
+    "radii",
+    "masses",
+    "stress",
+)
+
+
+def config_json(config) -> str:
+    """The configuration as a JSON string (stored in the file's attributes)."""
+    return json.dumps(dataclasses.asdict(config), default=str)
+
+
+class ResultFile:
+    """An open HDF5 result file with the layout of this module's docstring."""
+
+    def __init__(self, path: Path, kind: str, config, mode: str = ""):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.h5 = h5py.File(self.path, "w")
+        self.h5.attrs.update(
+            kind=kind,
+            mode=mode,
+            config=config_json(config),
+            created=datetime.datetime.now(datetime.timezone.utc).isoformat(),
+        )
+        self._series = self.h5.create_group("timeseries")
+        self._snapshots = self.h5.create_group("snapshots")
+        self._rows = 0
+
+    def __enter__(self) -> ResultFile:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self.h5.id.valid:
+            self.h5.close()
+
+    def set_attrs(self, **attrs) -> None:
+        """Root attributes (numbers, strings); flushed."""
+        self.h5.attrs.update({k: _attr(v) for k, v in attrs.items()})
+        self.h5.flush()
+
+    def append(self, row: dict[str, float]) -> None:
+        """One time-series sample; a column seen for the first time is NaN-padded before."""
+        for key, value in row.items():
+            if key not in self._series:
+                ds = self._series.create_dataset(
+                    key,
+                    shape=(self._rows,),
+                    maxshape=(None,),
+                    dtype="f8",
+                    chunks=(256,),
+                    fillvalue=np.nan,
+                )
+                ds[...] = np.nan
+        for key, ds in self._series.items():
+            ds.resize((self._rows + 1,))
+            ds[self._rows] = row.get(key, np.nan)
+        self._rows += 1
+        self.h5.flush()
+
+    def write_particles(
+        self, particles: dict[str, np.ndarray], group: str = "particles", **attrs
+    ) -> None:
+        """Particle arrays (see :data:`PARTICLE_FIELDS`) into ``group``; flushed."""
+        if group in self.h5:
+            del self.h5[group]
+        g = self.h5.create_group(group)
+        for key in PARTICLE_FIELDS:
+            if key in particles:
+                g.create_dataset(key, data=particles[key], compression="gzip")
+        g.attrs.update({k: _attr(v) for k, v in attrs.items()})
+        self.h5.flush()
+
+    def write_snapshot(
+        self, particles: dict[str, np.ndarray], axial_strain: float, time: float
+    ) -> None:
+        """A particle snapshot at ``axial_strain`` under /snapshots/<nnn>."""
+        name = f"snapshots/{len(self._snapshots):03d}"
+        self.write_particles(particles, name, axial_strain=axial_strain, time=time)
+
+    def write_walls(self, names, positions) -> None:
+        """Platen names and inner-face positions (m) under /walls."""
+        if "walls" in self.h5:
+            del self.h5["walls"]
+        g = self.h5.create_group("walls")
+        g.create_dataset("names", data=np.array(names, dtype="S"))
+        g.create_dataset("positions", data=np.asarray(positions, dtype=float))
+        self.h5.flush()
+
+    def write_summary(self, summary: dict) -> None:
+        g = self.h5.require_group("summary")
+        g.attrs.update({k: _attr(v) for k, v in summary.items()})
+        self.h5.flush()
+
+
+def _attr(value):
+    if value is None:
+        return "none"
+    if isinstance(value, (Path, dict, list, tuple)):
+        return json.dumps(value, default=str) if not isinstance(value, Path) else str(value)
+    return value
+
+
+@dataclasses.dataclass(frozen=True)
+class Result:
+    """A result file read back: root attributes, time series, final particles, snapshots."""
+
+    attrs: dict
+    timeseries: dict[str, np.ndarray]
+    particles: dict[str, np.ndarray]
+    walls: np.ndarray
+    snapshots: list[dict]
+
+
+def read_result(path: Path) -> Result:
+    """Read a result (or specimen) file written by :class:`ResultFile`."""
+    with h5py.File(path, "r") as h5:
+        attrs = dict(h5.attrs)
+        series = {k: ds[...] for k, ds in h5.get("timeseries", {}).items()}
+        particles = {k: ds[...] for k, ds in h5.get("particles", {}).items()}
+        walls = h5["walls/positions"][...] if "walls" in h5 else np.full(4, np.nan)
+        snapshots = []
+        for name in sorted(h5.get("snapshots", {})):
+            g = h5["snapshots"][name]
+            snap = {k: ds[...] for k, ds in g.items()}
+            snap.update(dict(g.attrs))
+            snapshots.append(snap)
+    return Result(
+        attrs=attrs, timeseries=series, particles=particles, walls=walls, snapshots=snapshots
+    )

@@ -1,0 +1,254 @@
+"""The four rigid, frictionless platens of the biaxial cell and their control (Fig. 3).
+
+Each platen is a LIGGGHTS mesh wall (``fix mesh/surface/stress``, atom type 2, friction 0)
+moved by ``fix move/mesh ... linear/variable``: the control runs in Python once per control
+interval, chooses every platen's velocity, redefines the equal-style variables the move
+reads (verified in this build: the wall follows a redefined variable from the next step
+on), and runs the interval.  Positions are LIGGGHTS' own (the moved reference point of
+``mesh/surface/stress``), so Python never integrates them separately.
+
+Control modes of a platen (velocities are *inward*, positive = compressing):
+
+``velocity``  a prescribed speed (V_N of the biaxial test).
+``stress``    a servo on the normal stress: the target can change at any time, and an
+              external force (e.g. the fluid's, coupled mode) is added to the particles'
+              force.  Per interval the platen moves
+              ``gain * (N_target - N) / k`` with k = K^n * (length / d_mean) the stiffness of
+              one row of contacts (times E_r when retreating, since hysteretic contacts
+              unload E_r times stiffer), capped at ``max_speed``.
+``area``      the constant-area rule of DEM-CV: the pair of side platens moves so that
+              width x height at the end of every interval equals the initial area.
+
+Forces and stresses are compression positive; N = -(F . n_in) with F the force the
+particles exert on the platen (``mesh/surface/stress``) and n_in its inward normal.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from coupler.liggghts import Liggghts, write_platen_stl
+from coupler.materials import ContactMaterial
+from coupler.specimen import WALL_TYPE, Domain, Packing
+from coupler.stress import wall_stress
+
+NAMES = ("left", "right", "bottom", "top")
+"""Platen names, in the mesh order of the wall fix (= the platen number of a wall contact)."""
+_AXIS = {"left": 0, "right": 0, "bottom": 1, "top": 1}
+_INWARD = {"left": 1.0, "right": -1.0, "bottom": 1.0, "top": -1.0}
+MODES = ("velocity", "stress", "area")
+WALL_FIX = "platens"
+"""ID of the ``fix wall/gran`` holding all four meshes."""
+WALL_CONTACTS = "platen_contacts"
+"""ID of the ``compute wall/gran/local id force`` of the platens."""
+
+
+@dataclass
+class Platen:
+    """State of one platen: position of its inner face (m), inward speed (m/s), compressive
+    normal force of the particles (N), external normal force (N), control mode and target."""
+
+    name: str
+    position: float
+    mode: str = "velocity"
+    speed: float = 0.0
+    target_stress: float = 0.0
+    external_force: float = 0.0
+    force: float = 0.0
+
+    @property
+    def axis(self) -> int:
+        return _AXIS[self.name]
+
+    @property
+    def inward(self) -> float:
+        return _INWARD[self.name]
+
+
+class Platens:
+    """The four platens of one LIGGGHTS run and their control loop.
+
+    ``create`` writes the STL strips (``platen_length`` long, spanning the slab in z), makes
+    the mesh fixes, one ``wall/gran`` over all four meshes and the contact compute.
+    """
+
+    def __init__(
+        self,
+        lmp: Liggghts,
+        packing: Packing,
+        domain: Domain,
+        material: ContactMaterial,
+        mean_diameter: float,
+        workdir: Path,
+    ):
+        self.lmp = lmp
+        self.thickness = packing.thickness
+        self.material = material
+        self.mean_diameter = mean_diameter
+        self.platens = {n: Platen(n, p) for n, p in zip(NAMES, packing.walls)}
+        self._origin = dict(zip(NAMES, packing.walls))
+        self.width0, self.height0 = packing.width, packing.height
+        self.area0 = packing.area
+        self.time = 0.0
+        self.steps = 0
+        self.liggghts_seconds = 0.0
+        """Wall-clock time spent inside LIGGGHTS' ``run`` (s)."""
+        self.gain = 0.2
+        self.max_speed = np.inf
+        self._create(domain, workdir)
+
+    # ---------------------------------------------------------------- set-up
+
+    def _create(self, domain: Domain, workdir: Path) -> None:
+        x0, x1, y0, y1 = (self._origin[n] for n in NAMES)
+        cx, cy, half = (x0 + x1) / 2.0, (y0 + y1) / 2.0, domain.platen_length / 2.0
+        z = (domain.lo[2], domain.hi[2])
+        for name in NAMES:
+            centre = cy if self.platens[name].axis == 0 else cx
+            path = write_platen_stl(
+                workdir / f"platen_{name}.stl",
+                "xy"[_AXIS[name]],
+                self._origin[name],
+                (centre - half, centre + half),
+                z,
+            )
+            self.lmp.command(f"fix {name} all mesh/surface/stress file {path} type {WALL_TYPE}")
+        # LIGGGHTS 3.8's wall/gran parser rejects 'tangential_damping off' before 'mesh'.
+        model = self.material.wall_model().replace(" tangential_damping off", "")
+        self.lmp.command(
+            f"fix {WALL_FIX} all wall/gran {model} mesh n_meshes 4 meshes " + " ".join(NAMES)
+        )
+        for name in NAMES:
+            self.lmp.move_wall(name, (0.0, 0.0, 0.0))
+        self.lmp.commands(
+            [
+                f"compute {WALL_CONTACTS} all wall/gran/local id force",
+                f"compute {WALL_CONTACTS}_nsum all reduce sum c_{WALL_CONTACTS}[3]",
+                f"compute {WALL_CONTACTS}_nave all reduce ave c_{WALL_CONTACTS}[3]",
+            ]
+        )
+
+    # ---------------------------------------------------------------- geometry
+
+    @property
+    def width(self) -> float:
+        return self.platens["right"].position - self.platens["left"].position
+
+    @property
+    def height(self) -> float:
+        return self.platens["top"].position - self.platens["bottom"].position
+
+    @property
+    def area(self) -> float:
+        return self.width * self.height
+
+    @property
+    def walls(self) -> tuple[float, float, float, float]:
+        """(x_left, x_right, y_bottom, y_top), m."""
+        return tuple(self.platens[n].position for n in NAMES)
+
+    def contact_length(self, name: str) -> float:
+        """Length of specimen a platen carries: the height for side platens, else the width."""
+        return self.height if self.platens[name].axis == 0 else self.width
+
+    def stress(self, name: str, include_external: bool = False) -> float:
+        """Normal stress on a platen (Pa), particles only or particles + external force."""
+        p = self.platens[name]
+        force = p.force + (p.external_force if include_external else 0.0)
+        return wall_stress(force, self.contact_length(name), self.thickness)
+
+    def wall_stress_tensor(self) -> np.ndarray:
+        """(2, 2) diagonal stress from the platen forces (Pa): mean of opposite platens."""
+        sxx = 0.5 * (self.stress("left") + self.stress("right"))
+        syy = 0.5 * (self.stress("bottom") + self.stress("top"))
+        return np.diag([sxx, syy])
+
+    # ---------------------------------------------------------------- control
+
+    def set_velocity(self, names, speed: float) -> None:
+        """Velocity control: inward speed ``speed`` (m/s) for the named platens."""
+        for n in names:
+            self.platens[n].mode, self.platens[n].speed = "velocity", float(speed)
+
+    def set_stress(self, names, target: float) -> None:
+        """Stress control towards ``target`` (Pa, compression positive); may change any time."""
+        for n in names:
+            self.platens[n].mode, self.platens[n].target_stress = "stress", float(target)
+
+    def set_constant_area(self) -> None:
+        """DEM-CV rule for the side platens: width follows area0 / height."""
+        for n in ("left", "right"):
+            self.platens[n].mode = "area"
+
+    def set_external_forces(self, forces: dict[str, float]) -> None:
+        """Compressive external normal force (N) per platen, e.g. the fluid's; it is added to
+        the particle force of stress-controlled platens and recorded."""
+        for n, f in forces.items():
+            self.platens[n].external_force = float(f)
+
+    def _servo_speed(self, p: Platen, interval: float) -> float:
+        length = self.contact_length(p.name)
+        error = p.target_stress * length * self.thickness - (p.force + p.external_force)
+        stiffness = self.material.normal_stiffness * length / self.mean_diameter
+        if error < 0:
+            stiffness *= self.material.unloading_ratio
+        speed = self.gain * error / (stiffness * interval)
+        return float(np.clip(speed, -self.max_speed, self.max_speed))
+
+    def _area_speed(self, interval: float) -> float:
+        top, bottom = self.platens["top"], self.platens["bottom"]
+        next_height = self.height - (top.speed + bottom.speed) * interval
+        return 0.5 * (self.width - self.area0 / next_height) / interval
+
+    def advance(self, steps: int) -> None:
+        """Choose every platen's speed, run ``steps`` DEM steps, read positions and forces."""
+        interval = steps * self.lmp.timestep
+        for p in self.platens.values():
+            if p.mode == "stress":
+                p.speed = self._servo_speed(p, interval)
+        side = self._area_speed(interval)
+        for p in self.platens.values():
+            if p.mode == "area":
+                p.speed = side
+            velocity = [0.0, 0.0, 0.0]
+            velocity[p.axis] = p.inward * p.speed
+            self.lmp.move_wall(p.name, velocity)
+        start = time.perf_counter()
+        self.lmp.run(steps)
+        self.liggghts_seconds += time.perf_counter() - start
+        self.steps += steps
+        self.time += interval
+        self.read()
+
+    def read(self) -> None:
+        """Update positions (moved reference point) and compressive normal forces (N)."""
+        for p in self.platens.values():
+            vec = self.lmp.fix_vector(p.name, 9)
+            p.position = self._origin[p.name] + vec[6 + p.axis]
+            p.force = -vec[p.axis] * p.inward
+
+    def wall_contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Current platen-particle contacts: platen number (m,), particle ID (m,), force on the
+        particle (m, 2) N.  One rank only (the row count is global)."""
+        lmp = self.lmp
+        total = lmp.compute_scalar(f"{WALL_CONTACTS}_nsum")
+        if total == 0:
+            return np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2))
+        rows = int(round(total / lmp.compute_scalar(f"{WALL_CONTACTS}_nave")))
+        data = lmp.compute_local_array(WALL_CONTACTS, 6, rows)
+        return data[:, 0].astype(int), data[:, 2].astype(int), data[:, 3:5]
+
+    def record(self) -> dict[str, float]:
+        """Flat time-series row: position_, speed_, force_, external_force_, stress_ per platen."""
+        row = {}
+        for n, p in self.platens.items():
+            row[f"position_{n}"] = p.position
+            row[f"speed_{n}"] = p.speed
+            row[f"force_{n}"] = p.force
+            row[f"external_force_{n}"] = p.external_force
+            row[f"stress_{n}"] = self.stress(n)
+        return row

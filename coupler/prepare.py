@@ -1,0 +1,317 @@
+"""Specimen preparation (paper Section 3): loose placement, isotropic consolidation to the
+confining stress, equilibrium, and the drained compressibility C_s of the skeleton.
+
+Stages, in one LIGGGHTS run:
+
+1. Loose, overlap-free grid placement (:func:`coupler.specimen.loose_packing`).
+2. Consolidation with the *frictionless* material (standard practice for a dense specimen:
+   friction and rolling friction 0), all four platens stress-controlled at sigma_c, until
+   equilibrium (below).
+3. Friction restored to ``[material] friction`` (the property is redefined in place, checked
+   in this build), equilibrium again.  This is the specimen: LIGGGHTS restart file (contact
+   history included) + HDF5 (particles, platens, porosity, measures).
+4. Drained isotropic increment d sigma = ``compressibility_increment_rel`` sigma_c on all
+   platens, equilibrium, C_s = (dV/V) / d sigma (Skempton's skeleton compressibility, for the
+   B-value test).  This state is not kept.
+
+Equilibrium criterion (all at once, checked every ``CHECK_INTERVALS`` control intervals):
+max |net particle force| / mean contact force < ``force_ratio_tolerance``, kinetic /
+elastic energy < ``kinetic_ratio_tolerance``, every platen stress within
+``stress_tolerance`` of its target.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from coupler import specimen as sp
+from coupler.config import Config, contact_material
+from coupler.liggghts import Liggghts
+from coupler.materials import ContactMaterial
+from coupler.output import ResultFile, read_result
+from coupler.platens import NAMES, Platens
+from coupler.stress import define_pair_contacts, measures, read_contacts
+
+MAX_IMPACT_OVERLAP = 1e-3
+"""Platen speed cap as overlap/diameter of an impact: v_max = 1e-3 d omega_0."""
+CHECK_INTERVALS = 25
+"""Control intervals between two equilibrium checks."""
+SPECIMEN_H5 = "specimen.h5"
+SPECIMEN_RESTART = "specimen.restart"
+
+
+@dataclass
+class DemRun:
+    """An open LIGGGHTS run of a specimen between its four platens."""
+
+    config: Config
+    lmp: Liggghts
+    platens: Platens
+    material: ContactMaterial
+
+    def measure(self) -> tuple[dict[str, float], dict[str, np.ndarray], np.ndarray]:
+        """(scalar measures, particles by ID, particle stresses (N, 2, 2)) of this instant."""
+        particles = sp.read_particles(self.lmp)
+        contacts = read_contacts(self.lmp, self.platens, particles["positions"])
+        volume = self.platens.area * self.platens.thickness
+        row, sigma_p = measures(
+            particles,
+            contacts,
+            self.platens.wall_stress_tensor(),
+            volume,
+            self.material.normal_stiffness,
+        )
+        return row, particles, sigma_p
+
+    def set_friction(self, friction: float | None) -> None:
+        """Redefine the material's properties with a new contact friction (None: the config's)."""
+        self.material = contact_material(self.config, friction)
+        self.lmp.commands(self.material.property_commands())
+
+    def close(self) -> None:
+        self.lmp.close()
+
+
+def max_platen_speed(config: Config) -> float:
+    """Speed cap (m/s) of stress-controlled platens: MAX_IMPACT_OVERLAP d omega_0 with
+    omega_0 = sqrt(K^n / m) of a sphere of the mean diameter."""
+    s = config.specimen
+    d = 0.5 * (s.min_diameter + s.max_diameter)
+    mass = s.density * math.pi / 6.0 * d**3
+    return MAX_IMPACT_OVERLAP * d * math.sqrt(config.material.normal_stiffness / mass)
+
+
+def open_dem_run(
+    config: Config,
+    log_path: Path,
+    packing: sp.Packing,
+    *,
+    friction: float | None = None,
+    data_file: Path | None = None,
+    restart: Path | None = None,
+) -> DemRun:
+    """Start LIGGGHTS on a specimen from a data file (new) or a restart file (prepared).
+
+    Sets the material (``friction`` overrides the config's), the time step of Eqs. (25)-(26)
+    with LIGGGHTS' ``fix check/timestep/gran`` watching it, the platens at the packing's
+    wall positions, plane-strain integration and the contact computes.
+    """
+    s = config.specimen
+    material = contact_material(config, friction)
+    lmp = Liggghts(log_path, screen=True)
+    if restart is not None:
+        lmp.commands(sp.restart_commands(restart, s.max_diameter))
+        lmp.commands(material.property_commands())
+    else:
+        lmp.commands(sp.system_commands(data_file, s.max_diameter))
+        lmp.commands(material.commands())
+    lmp.timestep = config.timestep
+    # check/timestep/gran needs a Young's modulus: a nominal E = K^n / d_min (soft_particles
+    # lifts LIGGGHTS' 5e6 Pa floor); its Rayleigh/Hertz warnings go to the log.
+    modulus = material.normal_stiffness / s.min_diameter
+    lmp.commands(
+        [
+            "soft_particles yes",
+            f"fix nominal_E all property/global youngsModulus peratomtype {modulus!r} {modulus!r}",
+            "fix nominal_nu all property/global poissonsRatio peratomtype 0.3 0.3",
+            "fix timestep_check all check/timestep/gran 1000 0.2 0.2",
+        ]
+    )
+    lmp.commands(sp.integrator_commands())
+    platens = Platens(
+        lmp,
+        packing,
+        sp.domain_for(packing),
+        material,
+        0.5 * (s.min_diameter + s.max_diameter),
+        Path(log_path).parent,
+    )
+    platens.gain = config.biaxial.servo_gain
+    platens.max_speed = max_platen_speed(config)
+    define_pair_contacts(lmp)
+    lmp.setup()
+    platens.read()
+    return DemRun(config, lmp, platens, material)
+
+
+def equilibrium_reached(row: dict[str, float], run: DemRun) -> bool:
+    """The criterion of this module's docstring."""
+    s = run.config.specimen
+    stress_ok = all(
+        abs(run.platens.stress(n, include_external=True) - p.target_stress)
+        <= s.stress_tolerance * p.target_stress
+        for n, p in run.platens.platens.items()
+        if p.mode == "stress"
+    )
+    return (
+        stress_ok
+        and row["unbalanced_force_ratio"] < s.force_ratio_tolerance
+        and row["kinetic_ratio"] < s.kinetic_ratio_tolerance
+    )
+
+
+def equilibrate(run: DemRun, label: str) -> dict[str, float]:
+    """Run control intervals until :func:`equilibrium_reached` or the time cap; return the
+    last measures plus ``equilibrium`` (1/0) and ``time`` (s) of this stage."""
+    cap = run.config.specimen.max_consolidation_time
+    steps = run.config.biaxial.control_steps
+    start = run.platens.time
+    with tqdm(
+        total=cap,
+        desc=label,
+        unit="s",
+        file=sys.stderr,
+        leave=False,
+        bar_format="{desc}: {percentage:3.0f}% of time cap |{bar}| {postfix}",
+    ) as bar:
+        while True:
+            for _ in range(CHECK_INTERVALS):
+                run.platens.advance(steps)
+            row, _, _ = run.measure()
+            elapsed = run.platens.time - start
+            bar.n = min(elapsed, cap)
+            bar.set_postfix_str(
+                f"force ratio {row['unbalanced_force_ratio']:.1e} "
+                f"KE ratio {row['kinetic_ratio']:.1e} p' {row['wall_p']:.3g} Pa"
+            )
+            done = equilibrium_reached(row, run)
+            if done or elapsed >= cap:
+                break
+    row.update(equilibrium=float(done), time=elapsed)
+    if not done:
+        print(
+            f"warning: {label}: no equilibrium within max_consolidation_time = {cap} s "
+            f"(force ratio {row['unbalanced_force_ratio']:.2e}, kinetic ratio "
+            f"{row['kinetic_ratio']:.2e})",
+            file=sys.stderr,
+        )
+    return row
+
+
+def run_prepare(config: Config, json_summary: bool = False) -> dict:
+    """Prepare the specimen of ``config`` (stages in the module docstring); return a summary.
+
+    Writes ``specimen.h5`` and ``specimen.restart`` into ``[run] output_dir``.
+    ``json_summary`` only matters to the caller (the summary is always returned).
+    """
+    wall_start = time.perf_counter()
+    out = config.run.path
+    out.mkdir(parents=True, exist_ok=True)
+    s = config.specimen
+    packing = sp.loose_packing(s, config.run.seed)
+    data_file = sp.write_data_file(
+        out / "specimen_loose.data", packing, s.density, sp.domain_for(packing)
+    )
+    run = open_dem_run(
+        config, out / "prepare.log", packing, friction=s.consolidation_friction, data_file=data_file
+    )
+    run.platens.set_stress(NAMES, s.confining_stress)
+    consolidation = equilibrate(run, "consolidation (frictionless)")
+    run.set_friction(None)
+    final, particles, sigma_p = _final_equilibrium(run)
+    restart = out / SPECIMEN_RESTART
+    run.lmp.command(f"write_restart {restart}")
+    porosity = sp.area_porosity(particles["radii"], run.platens.area)
+    compressibility = drained_compressibility(run)
+    run.close()
+    summary = {
+        "mode": "prepare",
+        "particles": s.n_particles,
+        "porosity": porosity,
+        "target_porosity": s.target_porosity,
+        "confining_stress": s.confining_stress,
+        "width": final["width"],
+        "height": final["height"],
+        "p_final": final["p"],
+        "q_final": final["q"],
+        "wall_p": final["wall_p"],
+        "stress_agreement_rel": final["stress_agreement_rel"],
+        "unbalanced_force_ratio": final["unbalanced_force_ratio"],
+        "kinetic_ratio": final["kinetic_ratio"],
+        "overlap_rel": final["overlap_rel"],
+        "coordination": final["coordination"],
+        "equilibrium": bool(final["equilibrium"]),
+        "consolidation_time": consolidation["time"],
+        "compressibility_drained": compressibility,
+        "timestep": config.timestep,
+        "steps": run.platens.steps,
+        "liggghts_s": run.platens.liggghts_seconds,
+        "wall_clock_s": time.perf_counter() - wall_start,
+        "output": str(out / SPECIMEN_H5),
+        "restart": str(restart),
+    }
+    with ResultFile(out / SPECIMEN_H5, "specimen", config) as h5:
+        h5.write_particles({**particles, "stress": sigma_p})
+        h5.write_walls(NAMES, [final[f"position_{n}"] for n in NAMES])
+        h5.set_attrs(
+            porosity=porosity,
+            confining_stress=s.confining_stress,
+            compressibility_drained=compressibility,
+            thickness=s.thickness,
+            timestep=config.timestep,
+            restart=SPECIMEN_RESTART,
+            seed=config.run.seed,
+            **{
+                k: final[k]
+                for k in (
+                    "stress_agreement_rel",
+                    "unbalanced_force_ratio",
+                    "kinetic_ratio",
+                    "overlap_rel",
+                    "coordination",
+                )
+            },
+        )
+        h5.write_summary(summary)
+    return summary
+
+
+def _final_equilibrium(run: DemRun) -> tuple[dict[str, float], dict, np.ndarray]:
+    """Equilibrium with the full material; measures plus platen positions and sizes."""
+    row = equilibrate(run, "equilibrium (friction restored)")
+    measured, particles, sigma_p = run.measure()
+    row.update(measured)
+    row.update(
+        width=run.platens.width,
+        height=run.platens.height,
+        **{f"position_{n}": p.position for n, p in run.platens.platens.items()},
+    )
+    return row, particles, sigma_p
+
+
+def drained_compressibility(run: DemRun) -> float:
+    """C_s = (dV/V) / d sigma' (1/Pa) for the isotropic increment of the config (stage 4)."""
+    s = run.config.specimen
+    area0 = run.platens.area
+    increment = s.compressibility_increment_rel * s.confining_stress
+    run.platens.set_stress(NAMES, s.confining_stress + increment)
+    equilibrate(run, "drained increment (C_s)")
+    return (area0 - run.platens.area) / area0 / increment
+
+
+def load_specimen(config: Config) -> tuple[sp.Packing, Path, dict]:
+    """The prepared specimen of ``config``: packing (walls from the HDF5), restart path and
+    the specimen file's root attributes.  Raises FileNotFoundError with the fix."""
+    path = config.run.path / SPECIMEN_H5
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"no prepared specimen at {path}; run "
+            f"'demlbm prepare {config.source or 'CONFIG'}' first"
+        )
+    result = read_result(path)
+    p = result.particles
+    packing = sp.Packing(
+        ids=p["ids"],
+        positions=p["positions"],
+        radii=p["radii"],
+        walls=tuple(float(w) for w in result.walls),
+        thickness=float(result.attrs["thickness"]),
+    )
+    return packing, path.parent / str(result.attrs["restart"]), result.attrs

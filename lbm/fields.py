@@ -1,0 +1,81 @@
+"""Macroscopic fields from shifted populations (Eqs. 11-12), lattice units."""
+
+import numpy as np
+from numba import njit, prange
+
+from lbm.kernels import FASTMATH
+from lbm.lattice import E, Q, W
+
+
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
+def moments(f, force):
+    """Density and velocity of every cell.
+
+    Parameters
+    ----------
+    f : (Q, nz, ny, nx) float64 or float32
+        Shifted populations ``f_i - w_i``.
+    force : (3,) float64
+        Uniform body force density (lattice units); the velocity includes the half-step
+        correction ``u = (sum f e + F/2) / rho``, which is zero without a body force.
+
+    Returns
+    -------
+    rho : (nz, ny, nx) float64
+    u : (nz, ny, nx, 3) float64
+    """
+    nz, ny, nx = f.shape[1], f.shape[2], f.shape[3]
+    rho = np.empty((nz, ny, nx))
+    u = np.empty((nz, ny, nx, 3))
+    for z in prange(nz):
+        for y in range(ny):
+            for x in range(nx):
+                d = 0.0
+                jx = 0.5 * force[0]
+                jy = 0.5 * force[1]
+                jz = 0.5 * force[2]
+                for q in range(Q):
+                    v = np.float64(f[q, z, y, x])
+                    d += v
+                    jx += E[q, 0] * v
+                    jy += E[q, 1] * v
+                    jz += E[q, 2] * v
+                r = 1.0 + d
+                rho[z, y, x] = r
+                u[z, y, x, 0] = jx / r
+                u[z, y, x, 1] = jy / r
+                u[z, y, x, 2] = jz / r
+    return rho, u
+
+
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
+def set_equilibrium(f, rho, u):
+    """Set ``f`` to the shifted equilibrium (Eq. 15) of ``rho`` (nz, ny, nx), ``u`` (nz, ny, nx, 3)."""
+    nz, ny, nx = f.shape[1], f.shape[2], f.shape[3]
+    for z in prange(nz):
+        for y in range(ny):
+            for x in range(nx):
+                r = rho[z, y, x]
+                ux, uy, uz = u[z, y, x, 0], u[z, y, x, 1], u[z, y, x, 2]
+                usq = ux * ux + uy * uy + uz * uz
+                for q in range(Q):
+                    eu = E[q, 0] * ux + E[q, 1] * uy + E[q, 2] * uz
+                    f[q, z, y, x] = W[q] * (r - 1.0 + r * (3.0 * eu + 4.5 * eu * eu - 1.5 * usq))
+
+
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
+def add_body_force(f, force):
+    """Add a uniform body force density to post-collision populations (first-order term).
+
+    ``f_i += 3 w_i e_i . F``: adds momentum ``F`` per cell and step, no mass. Used for
+    pressure-driven (body-force-driven) channel flows.
+    """
+    nz, ny, nx = f.shape[1], f.shape[2], f.shape[3]
+    for q in range(Q):
+        dq = 3.0 * W[q] * (E[q, 0] * force[0] + E[q, 1] * force[1] + E[q, 2] * force[2])
+        if dq == 0.0:
+            continue
+        for z in prange(nz):
+            for y in range(ny):
+                for x in range(nx):
+                    f[q, z, y, x] += dq

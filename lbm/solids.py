@@ -1,0 +1,152 @@
+"""Mapping spheres onto the lattice: per-cell covering fractions of up to two particles.
+
+Covering fraction of a cell (unit cube centred on the cell centre) by a sphere of radius
+R at distance d from the cell centre:
+
+* ``d <= R - sqrt(3)/2``: the cube is inside, ``eps = 1``;
+* ``d >= R + sqrt(3)/2``: outside, ``eps = 0``;
+* otherwise (cells cut by the surface, ~ 4 pi R^2 of them, so the cost grows with
+  N (d/dx)^2): the exact volume of the cube below the tangent plane of the sphere nearest
+  the cell centre, shifted by the mean sag of the sphere over the cell,
+  ``s = R - d - 1/(12 d)`` (the surface ``|x - c| = R`` expanded to second order about the
+  cell centre, averaged over the cube: ``<|delta_perp|^2> = 1/6``). The cube-plane volume
+  is a smooth piecewise cubic in ``s`` and in the normal, so the mapped volume is smooth
+  in the particle position.
+
+Slots: each cell keeps the two particles with the largest fractions; if their fractions
+sum past 1 (overlapping particles) both are scaled so the sum is 1.
+"""
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from lbm.kernels import FASTMATH
+
+_HALF_DIAG = 0.5 * math.sqrt(3.0)
+_MIN_NORMAL = 1e-3  # the volume is even in each normal component, so the error is O(1e-6)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def cube_fraction_below_plane(nx, ny, nz, s):
+    """Volume of the unit cube centred at 0 on the side ``n . p <= s`` (|n| = 1)."""
+    a1 = max(abs(nx), _MIN_NORMAL)
+    a2 = max(abs(ny), _MIN_NORMAL)
+    a3 = max(abs(nz), _MIN_NORMAL)
+    b = s + 0.5 * (a1 + a2 + a3)
+    if b <= 0.0:
+        return 0.0
+    if b >= a1 + a2 + a3:
+        return 1.0
+    total = 0.0
+    for v in range(8):
+        i, j, k = v & 1, (v >> 1) & 1, (v >> 2) & 1
+        t = b - (i * a1 + j * a2 + k * a3)
+        if t > 0.0:
+            sign = 1.0 - 2.0 * ((i + j + k) & 1)
+            total += sign * t * t * t
+    return min(1.0, max(0.0, total / (6.0 * a1 * a2 * a3)))
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def cell_fraction(dx, dy, dz, radius):
+    """Covering fraction of the cell whose centre is at ``(dx, dy, dz)`` from the sphere centre."""
+    d = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if d <= radius - _HALF_DIAG:
+        return 1.0
+    if d >= radius + _HALF_DIAG:
+        return 0.0
+    inv = 1.0 / d
+    return cube_fraction_below_plane(dx * inv, dy * inv, dz * inv, radius - d - 1.0 / (12.0 * d))
+
+
+@njit(cache=True)
+def _insert(eps, ids, z, y, x, e, p):
+    """Keep the two largest fractions of a cell."""
+    if e > eps[0, z, y, x]:
+        eps[1, z, y, x] = eps[0, z, y, x]
+        ids[1, z, y, x] = ids[0, z, y, x]
+        eps[0, z, y, x] = e
+        ids[0, z, y, x] = p
+    elif e > eps[1, z, y, x]:
+        eps[1, z, y, x] = e
+        ids[1, z, y, x] = p
+
+
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
+def map_spheres(centres, radii, periodic, eps, ids):
+    """Fill the covering fractions and particle indices of every cell.
+
+    Parameters
+    ----------
+    centres : (N, 3) float64
+        Sphere centres in cell-index coordinates (cell (i, j, k) has centre (i, j, k)),
+        columns x, y, z.
+    radii : (N,) float64
+        Radii in cells.
+    periodic : (3,) bool
+        Periodic axes (x, y, z); on other axes cells outside the box are dropped.
+    eps : (2, nz, ny, nx) float32, out
+        Covering fractions, largest first; renormalised so that ``eps[0] + eps[1] <= 1``.
+    ids : (2, nz, ny, nx) int32, out
+        Particle indices (-1 where empty).
+
+    Parallel over z planes (each plane written by one thread only: no races); the
+    result does not depend on the thread count.
+    """
+    nz, ny, nx = eps.shape[1], eps.shape[2], eps.shape[3]
+    n = centres.shape[0]
+    # visiting particles in order of y keeps the touched rows in cache
+    order = np.argsort(centres[:, 1] * nx + centres[:, 0])
+    for z in prange(nz):
+        eps[:, z] = 0.0
+        ids[:, z] = -1
+        for k in range(n):
+            p = order[k]
+            r = radii[p]
+            cz = centres[p, 2]
+            reach = r + _HALF_DIAG
+            dz = z - cz
+            if periodic[2]:
+                dz -= nz * np.rint(dz / nz)
+            if abs(dz) >= reach:
+                continue
+            ry = math.sqrt(reach * reach - dz * dz)
+            ylo = int(math.ceil(centres[p, 1] - ry))
+            yhi = int(math.floor(centres[p, 1] + ry))
+            for yy in range(ylo, yhi + 1):
+                y = yy
+                if periodic[1]:
+                    y = yy % ny
+                elif yy < 0 or yy >= ny:
+                    continue
+                dy = yy - centres[p, 1]
+                rem = reach * reach - dz * dz - dy * dy
+                if rem <= 0.0:
+                    continue
+                rx = math.sqrt(rem)
+                xlo = int(math.ceil(centres[p, 0] - rx))
+                xhi = int(math.floor(centres[p, 0] + rx))
+                # cells with |x - cx| < rin are fully inside: no geometry needed
+                inner = (r - _HALF_DIAG) ** 2 - dz * dz - dy * dy
+                rin = math.sqrt(inner) if (r > _HALF_DIAG and inner > 0.0) else -1.0
+                for xx in range(xlo, xhi + 1):
+                    x = xx
+                    if periodic[0]:
+                        x = xx % nx
+                    elif xx < 0 or xx >= nx:
+                        continue
+                    ddx = xx - centres[p, 0]
+                    if abs(ddx) < rin:
+                        _insert(eps, ids, z, y, x, np.float32(1.0), p)
+                        continue
+                    e = cell_fraction(ddx, dy, dz, r)
+                    if e > 0.0:
+                        _insert(eps, ids, z, y, x, np.float32(e), p)
+        for y in range(ny):
+            for x in range(nx):
+                t = eps[0, z, y, x] + eps[1, z, y, x]
+                if t > 1.0:
+                    eps[0, z, y, x] /= t
+                    eps[1, z, y, x] /= t

@@ -1,0 +1,334 @@
+"""FluidSolver: assembles the kernels into a D3Q15 PSM fluid with moving platens.
+
+All inputs and outputs are SI unless the name ends in ``_lu``; conversions go through
+the one :class:`lbm.units.UnitConverter`. Geometry: the lattice box has ``shape = (nx,
+ny, nz)`` cells, its lower corner at ``origin`` (m); cell ``(i, j, k)`` has its centre at
+``origin + (idx + 0.5) dx``. Field arrays are indexed ``[z, y, x]``.
+
+One :meth:`FluidSolver.step`: bulk fused collide-stream (PSM where particles are, BGK
+elsewhere; Eqs. 11-24) -> platen bounce-back pass (:mod:`lbm.walls`) -> optional body
+force -> swap -> platens advance by ``velocity * dt`` (covering / uncovering cells) ->
+instability check. Forces on particles and platens are those of the last step.
+"""
+
+from dataclasses import dataclass, field
+import time
+
+import numba
+import numpy as np
+
+from lbm.diagnostics import check_stats
+from lbm.fields import add_body_force, moments, set_equilibrium
+from lbm.kernels.bgk import bgk_step
+from lbm.kernels.psm import psm_step
+from lbm.lattice import CS2, Q
+from lbm.solids import map_spheres
+from lbm.walls import fluid_rectangle, move_rectangle, strip_offsets, wall_step
+
+_PRECISIONS = {"fp64": np.float64, "fp32": np.float32}
+_WALLS = {True: "xy", False: "", "xy": "xy", "y": "y", "": ""}
+
+
+@dataclass(frozen=True)
+class PlatenState:
+    """Positions and velocities of the four platens, SI.
+
+    Attributes
+    ----------
+    position : (4,) float
+        x-min, x-max (x coordinates, m), y-min, y-max (y coordinates, m) of the platens.
+    velocity : (4,) float
+        Normal velocity of each platen, m/s, signed along +x (x platens) or +y (y platens).
+    sliding : (4, 3) float or None
+        Optional in-plane (tangential) velocity of each platen, m/s; its normal component
+        is ignored. Default: no sliding.
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    sliding: np.ndarray = field(default=None)
+
+    def __post_init__(self):
+        for name in ("position", "velocity"):
+            v = np.asarray(getattr(self, name), dtype=np.float64)
+            if v.shape != (4,) or not np.isfinite(v).all():
+                raise ValueError(f"PlatenState.{name} must be 4 finite numbers "
+                                 "(x-min, x-max, y-min, y-max), got {v!r}")
+            object.__setattr__(self, name, v)
+        s = np.zeros((4, 3)) if self.sliding is None else np.asarray(self.sliding, float)
+        if s.shape != (4, 3) or not np.isfinite(s).all():
+            raise ValueError("PlatenState.sliding must be (4, 3) finite velocities or None")
+        object.__setattr__(self, "sliding", s)
+        if self.position[0] >= self.position[1] or self.position[2] >= self.position[3]:
+            raise ValueError(f"PlatenState.position {self.position} must satisfy "
+                             "x-min < x-max and y-min < y-max")
+
+
+class FluidSolver:
+    """D3Q15 lattice-Boltzmann fluid with partially saturated spheres and platens.
+
+    Parameters
+    ----------
+    shape : (nx, ny, nz) ints
+        Lattice size in cells.
+    units : UnitConverter
+    origin : (3,) float
+        SI position (m) of the lower corner of the lattice box.
+    precision : "fp64" or "fp32"
+        Storage of the shifted populations ``f_i - w_i`` (arithmetic is always fp64).
+    walls : True, False, "xy" or "y"
+        True/"xy": four platens (x and y), periodic in z. "y": y platens only, periodic
+        in x and z (channel flows). False: fully periodic.
+    mach_limit : float
+        Largest allowed ``|u|/c_s`` before :class:`lbm.diagnostics.LatticeInstability`.
+    """
+
+    def __init__(self, shape, units, origin=(0.0, 0.0, 0.0), precision="fp64", walls=True,
+                 mach_limit=0.3):
+        if precision not in _PRECISIONS:
+            raise ValueError(f"precision must be 'fp64' or 'fp32', got {precision!r}")
+        if walls not in _WALLS:
+            raise ValueError(f"walls must be True, False, 'xy' or 'y', got {walls!r}")
+        nx, ny, nz = (int(n) for n in shape)
+        if min(nx, ny, nz) < 3:
+            raise ValueError(f"shape {shape} must have at least 3 cells per axis")
+        self.shape = (nx, ny, nz)
+        self.units = units
+        self.origin = np.asarray(origin, dtype=np.float64)
+        self.precision = precision
+        self.walls = _WALLS[walls]
+        self.mach_limit = float(mach_limit)
+        dtype = _PRECISIONS[precision]
+        self._f = np.zeros((Q, nz, ny, nx), dtype)
+        self._g = np.zeros_like(self._f)
+        self._eps = np.zeros((2, nz, ny, nx), np.float32)
+        self._ids = np.full((2, nz, ny, nx), -1, np.int32)
+        self._stats = np.zeros((nz, 3))
+        self._wacc = np.zeros((nz, 4, 4))
+        self._period = np.array([0.0 if "x" in self.walls else nx,
+                                 0.0 if "y" in self.walls else ny, nz], dtype=np.float64)
+        self._body_force = np.zeros(3)
+        self._set_particle_arrays(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
+                                  np.zeros(0))
+        self._platen_force = np.zeros((4, 3))
+        self.step_count = 0
+        self.time_split = {"kernel": 0.0, "mapping": 0.0, "forces": 0.0}
+        self._rect = np.array([0, nx - 1, 0, ny - 1], dtype=np.int64)
+        self._strip = np.zeros(4)
+        self._platen_lu = np.array([-0.5, nx - 0.5, -0.5, ny - 0.5])
+        self._platen_v_lu = np.zeros((4, 3))
+        if self.walls:
+            lo = self.origin[:2] + units.dx
+            hi = self.origin[:2] + (np.array([nx, ny]) - 1) * units.dx
+            self.set_platens(PlatenState(position=[lo[0], hi[0], lo[1], hi[1]],
+                                         velocity=np.zeros(4)))
+
+    # ---- set-up ---------------------------------------------------------------------------
+    def set_platens(self, platens):
+        """Place the platens (SI :class:`PlatenState`); cells they sweep are covered/refilled.
+
+        Before the first step this initialises the platens: the strip books are set to the
+        fluid the lattice holds (or lacks) between its faces and the platens. Later calls
+        move the platens: cells they sweep are covered or refilled (mass kept in the
+        books). Between calls the platens advance by ``velocity * dt`` every step; the
+        fluid feels the platens' motion through their velocity (moving-wall term), so keep
+        positions and velocities consistent.
+        """
+        if not self.walls:
+            raise ValueError("set_platens needs walls=True or 'y'; this solver is periodic")
+        u = self.units
+        pos_lu = np.empty(4)
+        pos_lu[:2] = u.length_to_lu(platens.position[:2] - self.origin[0]) - 0.5
+        pos_lu[2:] = u.length_to_lu(platens.position[2:] - self.origin[1]) - 0.5
+        v_lu = u.velocity_to_lu(platens.sliding.copy())
+        v_lu[:2, 0] = u.velocity_to_lu(platens.velocity[:2])
+        v_lu[2:, 1] = u.velocity_to_lu(platens.velocity[2:])
+        if "x" not in self.walls:
+            pos_lu[:2] = (-0.5, self.shape[0] - 0.5)
+            v_lu[:2] = 0.0
+        new_rect = fluid_rectangle(pos_lu, self.shape, xwall="x" in self.walls)
+        if self.step_count == 0:
+            self._rect = new_rect
+            rho = moments(self._f, np.zeros(3))[0]
+            i0, i1, j0, j1 = new_rect
+            area = np.array([(j1 - j0 + 1), (j1 - j0 + 1), (i1 - i0 + 1), (i1 - i0 + 1)])
+            s = strip_offsets(pos_lu, new_rect) * area * self.shape[2]
+            if "x" not in self.walls:
+                s[:2] = 0.0
+            self._strip = s * rho.mean()
+        else:
+            move_rectangle(self._f, self._rect, new_rect, v_lu, self._strip)
+        self._platen_lu = pos_lu
+        self._platen_v_lu = v_lu
+
+    def set_particles(self, positions, velocities, omegas, radii):
+        """Set the particles (SI arrays (N,3), (N,3), (N,3), (N,)) and re-map the solids."""
+        u = self.units
+        pos = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+        n = len(pos)
+        vel = np.asarray(velocities, dtype=np.float64).reshape(n, 3)
+        om = np.asarray(omegas, dtype=np.float64).reshape(n, 3)
+        rad = np.asarray(radii, dtype=np.float64).reshape(n)
+        if not (np.isfinite(pos).all() and np.isfinite(vel).all() and np.isfinite(om).all()):
+            raise ValueError("particle positions, velocities and omegas must be finite")
+        if n and not (rad > 0).all():
+            raise ValueError("particle radii must be positive")
+        t0 = time.perf_counter()
+        self._set_particle_arrays(u.length_to_lu(pos - self.origin) - 0.5,
+                                  u.velocity_to_lu(vel), u.angular_velocity_to_lu(om),
+                                  u.length_to_lu(rad))
+        self.time_split["mapping"] += time.perf_counter() - t0
+
+    def _set_particle_arrays(self, centres, vels, omegas, radii):
+        self._centres = np.ascontiguousarray(centres)
+        self._vels = np.ascontiguousarray(vels)
+        self._omegas = np.ascontiguousarray(omegas)
+        self._radii = np.ascontiguousarray(radii)
+        self._acc = np.zeros((numba.config.NUMBA_NUM_THREADS, len(centres), 6))
+        self._particle_force = np.zeros((len(centres), 6))
+        map_spheres(self._centres, self._radii, self._period > 0, self._eps, self._ids)
+
+    def set_body_force(self, force_density_si):
+        """Uniform body force per unit volume, N/m^3, shape (3,)."""
+        u = self.units
+        self._body_force = u.force_to_lu(np.asarray(force_density_si, float) * u.dx**3)
+
+    def set_equilibrium(self, density_lu, velocity_si):
+        """Initialise every cell at equilibrium: density (nz,ny,nx) lattice, velocity (nz,ny,nx,3) m/s."""
+        rho = np.broadcast_to(np.asarray(density_lu, float), self._f.shape[1:])
+        vel = np.broadcast_to(self.units.velocity_to_lu(np.asarray(velocity_si, float)),
+                              self._f.shape[1:] + (3,))
+        set_equilibrium(self._f, np.ascontiguousarray(rho), np.ascontiguousarray(vel))
+
+    # ---- time stepping ---------------------------------------------------------------------
+    def step(self, n=1):
+        """Advance ``n`` lattice time steps."""
+        tau = self.units.tau
+        nx, ny, _ = self.shape
+        for _ in range(n):
+            t0 = time.perf_counter()
+            i0, i1, j0, j1 = self._rect
+            if len(self._centres):
+                if self.walls:
+                    fbox = np.array([i0 + 1 if "x" in self.walls else 0,
+                                     i1 if "x" in self.walls else nx, j0 + 1, j1])
+                else:
+                    fbox = np.array([0, nx, 0, ny])
+                psm_step(self._f, self._g, tau, self._eps, self._ids, self._centres,
+                         self._vels, self._omegas, self._period, fbox, self._acc, self._stats)
+            else:
+                bgk_step(self._f, self._g, 1.0 / tau, self._stats)
+            if self.walls:
+                wall_step(self._f, self._g, self._rect, "x" in self.walls, self._platen_v_lu,
+                          tau, self._eps, self._ids, self._centres, self._vels, self._omegas,
+                          self._period, self._acc, self._wacc)
+            if self._body_force.any():
+                add_body_force(self._g, self._body_force)
+            self._f, self._g = self._g, self._f
+            t1 = time.perf_counter()
+            self.time_split["kernel"] += t1 - t0
+            self._particle_force = self._acc.sum(axis=0)
+            if self.walls:
+                w = self._wacc.sum(axis=0)
+                self._strip += w[:, 0]
+                self._platen_force = w[:, 1:4]
+                self._advance_platens()
+            self.time_split["forces"] += time.perf_counter() - t1
+            self.step_count += 1
+            check_stats(self._stats, self.step_count, self.mach_limit, self._f)
+
+    def _advance_platens(self):
+        v = self._platen_v_lu
+        self._platen_lu += np.array([v[0, 0], v[1, 0], v[2, 1], v[3, 1]])
+        new_rect = fluid_rectangle(self._platen_lu, self.shape, xwall="x" in self.walls)
+        if not np.array_equal(new_rect, self._rect):
+            move_rectangle(self._f, self._rect, new_rect, v, self._strip)
+
+    # ---- results --------------------------------------------------------------------------
+    def particle_forces_si(self):
+        """(N, 3) N: hydrodynamic force on each particle in the last step (Eq. 23)."""
+        return self.units.force_to_si(self._particle_force[:, :3].copy())
+
+    def particle_torques_si(self):
+        """(N, 3) N m: hydrodynamic torque about each particle centre, last step (Eq. 24)."""
+        return self.units.torque_to_si(self._particle_force[:, 3:].copy())
+
+    def platen_forces_si(self):
+        """(4, 3) N: fluid force on the x-min, x-max, y-min, y-max platens, last step.
+
+        Relative to the reference pressure (the fluid at rest at the reference density
+        exerts no force), from the momentum exchange of the bounce-back links.
+        """
+        return self.units.force_to_si(self._platen_force.copy())
+
+    def platen_positions_si(self):
+        """(4,) m: current platen positions (x-min, x-max, y-min, y-max)."""
+        u = self.units
+        p = u.length_to_si(self._platen_lu + 0.5)
+        return p + np.repeat(self.origin[:2], 2)
+
+    def _fluid_slice(self):
+        i0, i1, j0, j1 = self._rect
+        return (slice(None), slice(j0, j1 + 1), slice(i0, i1 + 1))
+
+    def density_lu(self):
+        """(nz, ny, nx) lattice density (reference 1)."""
+        return moments(self._f, self._body_force)[0]
+
+    def velocity_si(self):
+        """(nz, ny, nx, 3) fluid velocity, m/s."""
+        return self.units.velocity_to_si(moments(self._f, self._body_force)[1])
+
+    def pressure_si(self):
+        """(nz, ny, nx) pressure relative to the reference density, Pa."""
+        return self.units.density_lu_to_pressure_si(self.density_lu())
+
+    def fluid_mass_lu(self):
+        """Lattice mass of the fluid inside the platens, ``rho dx^3`` units.
+
+        Mass of the fluid cells minus the strip books of :mod:`lbm.walls` (the lattice
+        fluid inside particles is included: the PSM keeps it on the lattice).
+        """
+        rho = self.density_lu()[self._fluid_slice()]
+        return float(rho.sum() - self._strip.sum())
+
+    def fluid_momentum_lu(self):
+        """(3,) lattice momentum of the fluid cells inside the platens."""
+        rho, u = moments(self._f, self._body_force)
+        s = self._fluid_slice()
+        return (rho[s][..., None] * u[s]).sum(axis=(0, 1, 2))
+
+    def mean_pressure_si(self):
+        """Mean pore pressure inside the platens relative to the reference, Pa.
+
+        Cells are weighted by their fluid fraction ``1 - eps_1 - eps_2``.
+        """
+        s = self._fluid_slice()
+        rho = self.density_lu()[s]
+        phi = 1.0 - self._eps[(slice(None),) + s].astype(np.float64).sum(axis=0)
+        return float(self.units.pressure_to_si(CS2 * ((rho - 1.0) * phi).sum() / phi.sum()))
+
+    def solid_fraction(self):
+        """(nz, ny, nx) total particle covering fraction of each cell."""
+        return self._eps.astype(np.float64).sum(axis=0)
+
+    # ---- checkpoint -----------------------------------------------------------------------
+    _STATE_KEYS = ("_f", "_eps", "_ids", "_centres", "_vels", "_omegas", "_radii", "_rect",
+                   "_strip", "_platen_lu", "_platen_v_lu", "_body_force", "_particle_force",
+                   "_platen_force")
+
+    def state(self):
+        """Checkpoint: dict of numpy arrays; :meth:`load_state` continues bit-identically."""
+        d = {k.lstrip("_"): np.array(getattr(self, k), copy=True) for k in self._STATE_KEYS}
+        d["step_count"] = np.array(self.step_count)
+        return d
+
+    def load_state(self, d):
+        """Restore a :meth:`state` dict (same shape and precision)."""
+        if d["f"].shape != self._f.shape or d["f"].dtype != self._f.dtype:
+            raise ValueError(f"state populations {d['f'].shape} {d['f'].dtype} do not match "
+                             f"this solver {self._f.shape} {self._f.dtype}")
+        for k in self._STATE_KEYS:
+            setattr(self, k, np.array(d[k.lstrip("_")], copy=True))
+        self._acc = np.zeros((numba.config.NUMBA_NUM_THREADS, len(self._centres), 6))
+        self.step_count = int(d["step_count"])

@@ -1,0 +1,289 @@
+"""Moving rigid platens: moving halfway bounce-back with mass-conserving node covering.
+
+Four platens normal to x and y (x-min, x-max, y-min, y-max) bound a rectangle of fluid
+cells, periodic in z. A cell is fluid iff its centre lies strictly between the platens
+on both axes; the fluid cells form ``i0..i1 x j0..j1 x all z`` (inclusive). Cells outside
+the rectangle ("inside the platens") are decoupled: every link from a fluid cell to them
+is replaced by moving-wall halfway bounce-back (Ladd 1994)::
+
+    f_q(x, t+1) = f*_-q(x, t) + 6 w_q rho_w (e_q . u_w),     rho_w = rho(x, t)
+
+with ``u_w = (v_x [link leaves through an x-platen], v_y [... a y-platen], 0)``; so a
+diagonal link leaving through a corner sees both platens' velocities, and every fluid
+cell next to an x-platen receives exactly ``rho_w v_x`` of mass per step from it (the
+volume the platen sweeps), next to a y-platen ``rho_w v_y``: corners are consistent by
+construction. Momentum given to the platen per link: ``(f*_-q + f_q) e_-q``; with shifted
+populations this is directly the force relative to the reference pressure.
+
+Mass inside the platens (the undrained constraint). The lattice mass of the fluid
+rectangle changes only through (a) the moving-wall term and (b) cells that a platen
+covers (removed) or uncovers (refilled with the equilibrium at the neighbour's density
+and the platen velocity). Both are recorded per platen in ``strip[w]``: the mass the
+lattice holds in the strip between the lattice face of the rectangle and the true
+platen position. ``fluid mass = lattice mass of the rectangle - sum(strip)`` is then
+conserved up to round-off *by construction*; what the compression validation really
+checks is that nothing else leaks (corners, periodic wrap, PSM) and that the pressure
+rise matches ``(V0/V - 1)/beta``.
+
+Why this method (measured/estimated, see docs/lbm.md): platens as PSM solids leak, since
+the fluid held inside a PSM solid is only forced to the solid velocity, not stopped, so
+the pore pressure pushes fluid into the platen (order c_s^2 d rho per step); that is far
+from a 1e-6 mass budget. Halfway bounce-back conserves mass exactly, and the
+moving-wall term supplies the swept volume continuously between node crossings.
+
+Layout notes: the bulk kernels stream periodically everywhere; :func:`wall_step` then
+redoes the update of the rectangle's perimeter cells with bounce-back. The rectangle
+must leave at least one cell inside each platen (``1 <= i0``, ``i1 <= nx - 2``).
+"""
+
+import math
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+from lbm.kernels import FASTMATH
+from lbm.kernels.rows import collide_bgk_row, collide_psm_row, moments_row, solid_row
+from lbm.lattice import E, OPP, Q, W
+
+
+def fluid_rectangle(platens_lu, shape, xwall=True):
+    """Inclusive fluid index range ``(i0, i1, j0, j1)`` from platen positions.
+
+    Parameters
+    ----------
+    platens_lu : (4,) float
+        x-min, x-max, y-min, y-max platen positions in cell-index coordinates (cell i has
+        its centre at i).
+    shape : (nx, ny, nz)
+    xwall : bool
+        If False, x is periodic and the x entries of ``platens_lu`` are ignored.
+    """
+    xmin, xmax, ymin, ymax = (float(v) for v in platens_lu)
+    nx, ny = shape[0], shape[1]
+    i0, i1 = math.floor(xmin) + 1, math.ceil(xmax) - 1
+    j0, j1 = math.floor(ymin) + 1, math.ceil(ymax) - 1
+    if not xwall:
+        i0, i1 = 0, nx - 1
+    elif not (1 <= i0 and i1 <= nx - 2 and i0 < i1):
+        raise ValueError(f"x platens at cells {xmin:.3f}, {xmax:.3f} must keep at least one "
+                         f"cell behind each platen inside the box of nx={nx} cells; "
+                         "enlarge the box or move the platens inwards")
+    if not (1 <= j0 and j1 <= ny - 2 and j0 < j1):
+        raise ValueError(f"y platens at cells {ymin:.3f}, {ymax:.3f} must keep at least one "
+                         f"cell behind each platen inside the box of ny={ny} cells; "
+                         "enlarge the box or move the platens inwards")
+    return np.array([i0, i1, j0, j1], dtype=np.int64)
+
+
+def strip_offsets(platens_lu, rect):
+    """Signed width (cells) of the strip between each lattice face and its platen.
+
+    Positive when the platen lies inside the first fluid cell. Shape (4,).
+    """
+    i0, i1, j0, j1 = rect
+    xmin, xmax, ymin, ymax = platens_lu
+    return np.array([xmin - (i0 - 0.5), (i1 + 0.5) - xmax, ymin - (j0 - 0.5), (j1 + 0.5) - ymax])
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _gather_cell_walls(f, z, y, x, rect, xwall, vw, buf, wacc):
+    """Pull one fluid cell next to platens into ``buf[:, x]`` with moving bounce-back.
+
+    ``vw`` (4, 3) are the platen velocities (lattice units; normal and sliding parts);
+    ``xwall`` says whether x is bounded by platens (else periodic). ``wacc[w]`` (4,)
+    accumulates, per platen, the injected mass and the force (x, y, z) on the platen.
+    """
+    nz, ny, nx = f.shape[1], f.shape[2], f.shape[3]
+    i0, i1, j0, j1 = rect[0], rect[1], rect[2], rect[3]
+    rho_w = 1.0
+    for q in range(Q):
+        rho_w += f[q, z, y, x]
+    for q in range(Q):
+        xs = x - E[q, 0]
+        ys = y - E[q, 1]
+        wx = -1
+        if xwall:
+            wx = 0 if xs < i0 else (1 if xs > i1 else -1)
+        elif xs < 0:
+            xs += nx
+        elif xs >= nx:
+            xs -= nx
+        wy = 2 if ys < j0 else (3 if ys > j1 else -1)
+        if wx < 0 and wy < 0:
+            zs = z - E[q, 2]
+            if zs < 0:
+                zs += nz
+            elif zs >= nz:
+                zs -= nz
+            buf[q, x] = f[q, zs, ys, xs]
+            continue
+        o = OPP[q]
+        if wx >= 0 and wy >= 0:     # corner link: each platen supplies its own axis
+            ux, uy = vw[wx, 0], vw[wy, 1]
+            uz = 0.5 * (vw[wx, 2] + vw[wy, 2])
+        else:
+            w = wx if wx >= 0 else wy
+            ux, uy, uz = vw[w, 0], vw[w, 1], vw[w, 2]
+        c = 6.0 * W[q] * rho_w
+        mx, my, mz = c * E[q, 0] * ux, c * E[q, 1] * uy, c * E[q, 2] * uz
+        fin = f[o, z, y, x] + mx + my + mz
+        buf[q, x] = fin
+        # momentum given to the platen by this link, relative to the reference pressure
+        p = f[o, z, y, x] + fin
+        px, py, pz = -p * E[q, 0], -p * E[q, 1], -p * E[q, 2]
+        if wx >= 0 and wy >= 0:
+            wacc[wx, 0] += mx + 0.5 * mz
+            wacc[wy, 0] += my + 0.5 * mz
+            wacc[wx, 1] += px
+            wacc[wy, 2] += py
+            wacc[wx, 3] += 0.5 * pz
+            wacc[wy, 3] += 0.5 * pz
+        else:
+            w = wx if wx >= 0 else wy
+            wacc[w, 0] += mx + my + mz
+            wacc[w, 1] += px
+            wacc[w, 2] += py
+            wacc[w, 3] += pz
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _update_range(f, g, z, y, x0, x1, rect, xwall, vw, tau, eps, ids, centres, vels, omegas, period,
+                  buf, mom, sol, acc, tid, wacc):
+    for x in range(x0, x1):
+        _gather_cell_walls(f, z, y, x, rect, xwall, vw, buf, wacc)
+    moments_row(buf, x0, x1, mom)
+    if solid_row(eps, ids, z, y, x0, x1, mom, tau, centres, vels, omegas, period, sol, acc,
+                 tid, x0, x1):
+        collide_psm_row(buf, x0, x1, mom, sol, 1.0 / tau, g, z, y)
+    else:
+        collide_bgk_row(buf, x0, x1, mom, 1.0 / tau, g, z, y)
+
+
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
+def wall_step(f, g, rect, xwall, vw, tau, eps, ids, centres, vels, omegas, period, acc, wacc):
+    """Redo the update of the perimeter cells of the fluid rectangle with the platens.
+
+    Call after the bulk kernel of the same step (same ``f``, ``g``, ``acc``).
+
+    Parameters
+    ----------
+    rect : (4,) int64
+        ``i0, i1, j0, j1`` from :func:`fluid_rectangle` (``0, nx-1`` if x is periodic).
+    xwall : bool
+        True if x is bounded by the x platens, False if x is periodic (y platens only).
+    vw : (4, 3) float64
+        Velocity of each platen (x-min, x-max, y-min, y-max), lattice units.
+    wacc : (nz, 4, 4) float64, out
+        Per z plane and platen: injected mass, force x, y, z on the platen (lattice units,
+        relative to the reference pressure).
+    Other parameters as in :func:`lbm.kernels.psm.psm_step`.
+    """
+    nx = f.shape[3]
+    nz = f.shape[1]
+    i0, i1, j0, j1 = rect[0], rect[1], rect[2], rect[3]
+    wacc[:] = 0.0
+    for z in prange(nz):
+        tid = numba.get_thread_id()
+        buf = np.empty((Q, nx))
+        mom = np.empty((5, nx))
+        sol = np.empty((9, nx))
+        wz = wacc[z]
+        for y in range(j0, j1 + 1):
+            if y == j0 or y == j1:
+                _update_range(f, g, z, y, i0, i1 + 1, rect, xwall, vw, tau, eps, ids, centres,
+                              vels, omegas, period, buf, mom, sol, acc, tid, wz)
+            elif xwall:
+                _update_range(f, g, z, y, i0, i0 + 1, rect, xwall, vw, tau, eps, ids, centres,
+                              vels, omegas, period, buf, mom, sol, acc, tid, wz)
+                _update_range(f, g, z, y, i1, i1 + 1, rect, xwall, vw, tau, eps, ids, centres,
+                              vels, omegas, period, buf, mom, sol, acc, tid, wz)
+
+
+@njit(cache=True)
+def column_mass(f, x, y0, y1):
+    """Lattice mass of cells ``(:, y0..y1, x)`` (shifted populations)."""
+    m = 0.0
+    for z in range(f.shape[1]):
+        for y in range(y0, y1 + 1):
+            m += 1.0
+            for q in range(Q):
+                m += f[q, z, y, x]
+    return m
+
+
+@njit(cache=True)
+def row_mass(f, y, x0, x1):
+    """Lattice mass of cells ``(:, y, x0..x1)``."""
+    m = 0.0
+    for z in range(f.shape[1]):
+        for x in range(x0, x1 + 1):
+            m += 1.0
+            for q in range(Q):
+                m += f[q, z, y, x]
+    return m
+
+
+@njit(cache=True)
+def refill_cell(f, z, y, x, ys, xs, ux, uy):
+    """Fill cell (z, y, x) with the equilibrium at the density of (z, ys, xs), velocity (ux, uy, 0).
+
+    Returns the mass added.
+    """
+    rho = 1.0
+    for q in range(Q):
+        rho += f[q, z, ys, xs]
+    usq = ux * ux + uy * uy
+    for q in range(Q):
+        eu = E[q, 0] * ux + E[q, 1] * uy
+        f[q, z, y, x] = W[q] * (rho - 1.0 + rho * (3.0 * eu + 4.5 * eu * eu - 1.5 * usq))
+    return rho
+
+
+@njit(cache=True)
+def move_rectangle(f, rect, new_rect, vw, strip):
+    """Cover / uncover cells so that ``rect`` becomes ``new_rect``, keeping the mass books.
+
+    A covered cell's lattice mass leaves the rectangle and is taken off ``strip[w]``; an
+    uncovered cell is refilled (:func:`refill_cell`, from its neighbour towards the fluid,
+    at the platen velocity) and its mass added to ``strip[w]``, so that
+    ``lattice mass - sum(strip)`` is unchanged. x platens are moved first, then y platens
+    (over the updated x range). ``rect`` (4,) int64 and ``strip`` (4,) are updated in place.
+    """
+    nz = f.shape[1]
+    while rect[0] != new_rect[0]:                      # x-min
+        if new_rect[0] > rect[0]:
+            strip[0] -= column_mass(f, rect[0], rect[2], rect[3])
+            rect[0] += 1
+        else:
+            rect[0] -= 1
+            for z in range(nz):
+                for y in range(rect[2], rect[3] + 1):
+                    strip[0] += refill_cell(f, z, y, rect[0], y, rect[0] + 1, vw[0, 0], vw[0, 1])
+    while rect[1] != new_rect[1]:                      # x-max
+        if new_rect[1] < rect[1]:
+            strip[1] -= column_mass(f, rect[1], rect[2], rect[3])
+            rect[1] -= 1
+        else:
+            rect[1] += 1
+            for z in range(nz):
+                for y in range(rect[2], rect[3] + 1):
+                    strip[1] += refill_cell(f, z, y, rect[1], y, rect[1] - 1, vw[1, 0], vw[1, 1])
+    while rect[2] != new_rect[2]:                      # y-min
+        if new_rect[2] > rect[2]:
+            strip[2] -= row_mass(f, rect[2], rect[0], rect[1])
+            rect[2] += 1
+        else:
+            rect[2] -= 1
+            for z in range(nz):
+                for x in range(rect[0], rect[1] + 1):
+                    strip[2] += refill_cell(f, z, rect[2], x, rect[2] + 1, x, vw[2, 0], vw[2, 1])
+    while rect[3] != new_rect[3]:                      # y-max
+        if new_rect[3] < rect[3]:
+            strip[3] -= row_mass(f, rect[3], rect[0], rect[1])
+            rect[3] -= 1
+        else:
+            rect[3] += 1
+            for z in range(nz):
+                for x in range(rect[0], rect[1] + 1):
+                    strip[3] += refill_cell(f, z, rect[3], x, rect[3] - 1, x, vw[3, 0], vw[3, 1])
