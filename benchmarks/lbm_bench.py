@@ -263,7 +263,7 @@ def _find(kernels, name, prec):
 
 
 def targets(kernels) -> list[dict]:
-    """The project's performance targets, evaluated on this run (``met`` is None if not measured)."""
+    """The project's performance targets on this run (``met`` is None when not measured)."""
     out = []
 
     def add(what, value, goal):
@@ -276,8 +276,8 @@ def targets(kernels) -> list[dict]:
     add("bgk fp64 / lbmpy srt fp64", bgk64 and bgk64.get("peer_ratio"), 1.3)
     for name in ("bgk", "psm"):
         k64, k32 = _find(kernels, name, "fp64"), _find(kernels, name, "fp32")
-        add(f"{name} fp32 / {name} fp64", _ratio(k32["mlups"], k64["mlups"]) if k64 and k32 else None,
-            1.8)
+        speedup = _ratio(k32["mlups"], k64["mlups"]) if k64 and k32 else None
+        add(f"{name} fp32 / {name} fp64", speedup, 1.8)
     return out
 
 
@@ -287,7 +287,7 @@ def format_table(report: dict) -> str:
              f"{report['threads']} threads, copy bandwidth {report['bandwidth_gb_s']:.1f} GB/s "
              f"(memcpy {report['bandwidth']['memcpy_gb_s']:.1f})",
              f"{'kernel':6} {'prec':5} {'MLUPS':>7} {'B/upd':>6} {'roofline':>8} {'frac':>5} "
-             f"{'peer':>7} {'ratio':>6}"]
+             f"{'peer':>7} {'ratio':>6} {'scalar':>7} {'ratio':>6}"]
     for k in report["kernels"]:
         peer = "-" if k["peer_mlups"] is None else f"{k['peer_mlups']:.1f}"
         ratio = "-" if k["peer_ratio"] is None else f"{k['peer_ratio']:.2f}"
@@ -295,9 +295,13 @@ def format_table(report: dict) -> str:
             lines.append(f"{k['name']:6} {k['precision']:5} not timed: {k.get('error')}"
                          f" (peer {peer} MLUPS)")
             continue
+        scalar = k.get("peer_scalar_mlups")
+        scalar = "-" if scalar is None else f"{scalar:.1f}"
+        sratio = k.get("peer_scalar_ratio")
+        sratio = "-" if sratio is None else f"{sratio:.2f}"
         lines.append(f"{k['name']:6} {k['precision']:5} {k['mlups']:7.1f} "
                      f"{k['bytes_per_update']:6d} {k['roofline_mlups']:8.1f} "
-                     f"{k['roofline_fraction']:5.2f} {peer:>7} {ratio:>6}")
+                     f"{k['roofline_fraction']:5.2f} {peer:>7} {ratio:>6} {scalar:>7} {sratio:>6}")
     if report.get("mapping"):
         m = report["mapping"]
         frac = m["mapping_fraction_of_step"]
@@ -308,6 +312,8 @@ def format_table(report: dict) -> str:
         value = "n/a" if t["value"] is None else f"{t['value']:.2f}"
         lines.append(f"target {t['target']:32} {value:>6} >= {t['goal']:.2f}  "
                      f"{'met' if t['met'] else ('not met' if t['met'] is False else '-')}")
+    lines.append("peer = lbmpy vectorised (AVX-512) kernel; scalar = lbmpy GenericCPU kernel "
+                 "(--peer-scalar); MLUPS of the kernel call alone")
     lines.append(f"load average start {report['machine_start']['loadavg']} "
                  f"end {report['machine_end']['loadavg']}")
     return "\n".join(lines)

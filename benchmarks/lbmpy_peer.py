@@ -8,7 +8,7 @@ Configuration (the same for every kernel; reported in the JSON by :func:`peer_co
   per cell, ``solid_collision=1``: the branch-free kernel of ``create_lb_update_rule`` (lbmpy 2.0
   has no branching ``create_psm_update_rule``). It reads 1 + 3 values per cell besides the pdfs.
 * Two pdf fields ``src``/``dst`` (pull, stream-collide fused), ``layout="fzyx"`` (x innermost),
-  one ghost layer; the periodic ghost copy is done here (numba, parallel over q) (:func:`periodic_ghost_copy`),
+  one ghost layer; the periodic ghost copy is done here (:func:`periodic_ghost_copy`, numba),
   timed separately and reported both ways.
 * ``CreateKernelConfig(target=X86_AVX512 (or X86_AVX / GenericCPU, best available),
   cpu.openmp.enable, num_threads=T, cpu.vectorize.enable, assume_inner_stride_one)``; pystencils'

@@ -35,8 +35,8 @@ def make_solver(shape: tuple[int, int, int], precision: str):
     """A periodic :class:`lbm.solver.FluidSolver` at rest on ``shape`` cells."""
     from lbm.solver import FluidSolver
 
-    return FluidSolver(shape=tuple(int(n) for n in shape), units=make_units(), origin=(0.0, 0.0, 0.0),
-                       precision=precision, walls=False)
+    return FluidSolver(shape=tuple(int(n) for n in shape), units=make_units(),
+                       origin=(0.0, 0.0, 0.0), precision=precision, walls=False)
 
 
 def particle_arrays(centres_cells: np.ndarray, radii_cells: np.ndarray, seed: int = 1):

@@ -6,18 +6,21 @@ moves ``Q = 15`` populations in and 15 out:
 =================================================  ==========  =========
 traffic per cell update                             fp64        fp32
 =================================================  ==========  =========
-read f + write g (the minimum, = in-place AA)        240 B       120 B
-+ write-allocate of g (ordinary stores, two grids)   360 B       180 B
+read f + write g (STREAM convention; = AA pattern)    240 B       120 B
++ write-allocate of g (what DRAM really moves)       360 B       180 B
 =================================================  ==========  =========
 
-The partially saturated cells (PSM) method adds what its kernel reads per cell (solid weight,
-solid velocity, particle id, ...); :func:`psm_extra_bytes` counts it from the per-cell arrays the
-kernel actually receives, and the caller states which arrays those are.
+The partially saturated cells (PSM) kernels add what they read per cell besides the populations;
+the caller lists those arrays (ours: ``eps`` 2 x float32 + ``ids`` 2 x int32 = 16 B; lbmpy:
+``B`` + ``u_s``, 4 values = 32 B fp64 / 16 B fp32). Particle tables (N x 3) stay in cache and
+are not counted.
 
-Roofline MLUPS = bandwidth / bytes per update. The bandwidth is the STREAM-convention copy figure
-of :mod:`benchmarks.bandwidth` (bytes read + bytes written). A numba copy loop becomes ``memcpy``,
-which uses non-temporal stores for large arrays and thus moves what it counts; a kernel with
-ordinary stores additionally pays the write-allocate, so its "real" byte count is the 360 B row.
+Convention: the bandwidth of :mod:`benchmarks.bandwidth` is a copy with *ordinary* stores counted
+as bytes read + bytes written, so it pays the write-allocate without counting it, exactly like a
+two-grid kernel counted at 240 B. Roofline MLUPS = bandwidth / bytes per update is therefore
+consistent for two-grid kernels. An in-place (AA-pattern / esoteric-pull) kernel or one with
+non-temporal stores avoids the write-allocate and can legitimately exceed this roofline by up to
+360/240 = 1.5x; the 360 B figure is reported too (``bytes_per_update_with_write_allocate``).
 """
 
 from __future__ import annotations
@@ -27,18 +30,9 @@ ITEMSIZE = {"fp64": 8, "fp32": 4}
 
 
 def population_bytes(precision: str, write_allocate: bool) -> int:
-    """Bytes of population traffic per cell update: ``Q`` read + ``Q`` written (+ ``Q`` allocate)."""
+    """Population bytes per cell update: ``Q`` read + ``Q`` written (+ ``Q`` write-allocate)."""
     streams = 3 if write_allocate else 2
     return streams * Q * ITEMSIZE[precision]
-
-
-def psm_extra_bytes(per_cell_arrays: dict[str, int]) -> int:
-    """Bytes per cell the PSM kernel reads on top of the populations.
-
-    ``per_cell_arrays`` maps a name (for the report) to bytes per cell of that read-only array,
-    e.g. ``{"B": 8, "u_solid": 24}`` for the lbmpy kernel in fp64.
-    """
-    return int(sum(per_cell_arrays.values()))
 
 
 def roofline_mlups(bandwidth_gb_s: float, bytes_per_update: float) -> float:

@@ -103,13 +103,15 @@ class CoupledStepper:
         self.hydro_torques = np.zeros((0, 3))
         self.particle_ids = np.zeros(0, dtype=np.int64)
 
-    def step(self, platen_state, control=None) -> None:
+    def step(self, platen_state, control=None, advance=None) -> None:
         """One LBM step and its DEM substeps.
 
         ``platen_state`` (:class:`lbm.solver.PlatenState`, SI) is where the platens are
         and how fast they move during this step. ``control``, if given, is called after
-        the fluid forces are known and before LIGGGHTS runs (it sets platen targets from
-        particle plus fluid force); its time counts as ``control``.
+        the fluid forces are known and before LIGGGHTS runs (it hands the fluid's platen
+        forces to the platen controller); its time counts as ``control``. ``advance(n)``
+        runs the n DEM substeps (default ``lmp.run``; a platen controller's ``advance``
+        moves the platens as well).
         """
         t0 = time.perf_counter()
         lmp, solver, sec = self.lmp, self.solver, self.timer.seconds
@@ -134,7 +136,7 @@ class CoupledStepper:
         if control is not None:
             control()
         t5 = time.perf_counter()
-        lmp.run(self.plan.substeps)
+        (advance or lmp.run)(self.plan.substeps)
         t6 = time.perf_counter()
         sec["state_out"] += t1 - t0
         sec["mapping"] += t2 - t1

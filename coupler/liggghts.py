@@ -402,7 +402,6 @@ class Liggghts:
         self._walls: list[str] = []
         self._wall_material = None
         self._equal_vars: set[bytes] = set()
-        self._controls: set[bytes] = set()
 
     def _open(self, args, argv, handle, comm) -> None:
         if comm is None:
@@ -463,15 +462,6 @@ class Liggghts:
             if words[1] in self._equal_vars:
                 self._needs_setup = True
             self._equal_vars.add(words[1])
-        if (
-            word == "fix"
-            and len(words) > 1
-            and words[1] in self._controls
-            and not self._needs_setup
-        ):
-            # redefining a control vector (move_wall) only changes numbers: no setup
-            self._lib.lammps_command(self._ptr(), data)
-            return
         if word == "fix_modify" and len(words) > 2 and words[2] == b"servo/target_val":
             self._lib.lammps_command(self._ptr(), data)  # a parameter only: no setup needed
             return
@@ -945,27 +935,20 @@ class Liggghts:
         """Move wall ``wall_id`` at constant ``velocity`` (m/s, 3 numbers) from the next step on.
 
         The first call defines ``fix wall_id_move all move/mesh mesh wall_id
-        linear/variable v_wall_id_vx v_wall_id_vy v_wall_id_vz``, whose equal-style
-        variables read ``f_wall_id_vel[1..3]`` of a ``fix property/global`` vector.
-        Later calls only redefine that property/global fix: no variable is redefined
-        (see :meth:`set_variable`) and no setup is needed, so the velocity can change
-        between any two :meth:`run` calls.  Not for servo walls (LIGGGHTS forbids
-        ``move/mesh`` on a servo mesh).
+        linear/variable v_wall_id_vx v_wall_id_vy v_wall_id_vz``; later calls redefine
+        the three equal-style variables, after which the next :meth:`run` sets up once
+        (``run 0``; see :meth:`set_variable` for why).  Not for servo walls (LIGGGHTS
+        forbids ``move/mesh`` on a servo mesh).
         """
         vx, vy, vz = _vec3(velocity, "wall velocity")
         if wall_id in self._servos:
             raise LiggghtsInputError(
                 f"{wall_id!r} is a servo wall; LIGGGHTS cannot also move it with move/mesh"
             )
-        ctrl = f"{wall_id}_vel"
-        self._controls.add(ctrl.encode())
-        self.command(
-            f"fix {ctrl} all property/global {ctrl} vector {_fmt(vx)} {_fmt(vy)} {_fmt(vz)}"
-        )
+        names = [f"{wall_id}_v{a}" for a in "xyz"]
+        for name, value in zip(names, (vx, vy, vz), strict=True):
+            self.set_variable(name, value)
         if wall_id not in self._moving:
-            names = [f"{wall_id}_v{a}" for a in "xyz"]
-            for k, name in enumerate(names, start=1):
-                self.command(f"variable {name} equal f_{ctrl}[{k}]")
             self.command(
                 f"fix {wall_id}_move all move/mesh mesh {wall_id} linear/variable "
                 + " ".join(f"v_{n}" for n in names)

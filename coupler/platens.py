@@ -12,10 +12,11 @@ Control modes of a platen (velocities are *inward*, positive = compressing):
 ``velocity``  a prescribed speed (V_N of the biaxial test).
 ``stress``    a servo on the normal stress: the target can change at any time, and an
               external force (e.g. the fluid's, coupled mode) is added to the particles'
-              force.  Per interval the platen moves
-              ``gain * (N_target - N) / k`` with k = K^n * (length / d_mean) the stiffness of
-              one row of contacts (times E_r when retreating, since hysteretic contacts
-              unload E_r times stiffer), capped at ``max_speed``.
+              force.  The inward speed is ``gain * dN / (k T)``, capped at ``max_speed``:
+              dN = N_target - N (N), k = K^n * length / span the stiffness of the specimen
+              (span / d rows of length / d contacts in series) and T = (span / d) * t_c the
+              time a stress wave needs to cross it (t_c = pi sqrt(m / K^n), the contact
+              time of mean spheres); span cancels: speed = gain dN d / (K^n length t_c).
 ``area``      the constant-area rule of DEM-CV: the pair of side platens moves so that
               width x height at the end of every interval equals the initial area.
 
@@ -89,6 +90,10 @@ class Platens:
         self.thickness = packing.thickness
         self.material = material
         self.mean_diameter = mean_diameter
+        mass = material.density * np.pi / 6.0 * mean_diameter**3
+        self.contact_time = np.pi * np.sqrt(mass / material.normal_stiffness)
+        """t_c (s) of two spheres of the mean diameter (m_eff = m / 2 gives pi sqrt(m/2k));
+        the servo uses pi sqrt(m / K^n), a conservative (longer) value."""
         self.platens = {n: Platen(n, p) for n, p in zip(NAMES, packing.walls)}
         self._origin = dict(zip(NAMES, packing.walls))
         self.width0, self.height0 = packing.width, packing.height
@@ -190,13 +195,11 @@ class Platens:
         for n, f in forces.items():
             self.platens[n].external_force = float(f)
 
-    def _servo_speed(self, p: Platen, interval: float) -> float:
+    def _servo_speed(self, p: Platen) -> float:
         length = self.contact_length(p.name)
         error = p.target_stress * length * self.thickness - (p.force + p.external_force)
-        stiffness = self.material.normal_stiffness * length / self.mean_diameter
-        if error < 0:
-            stiffness *= self.material.unloading_ratio
-        speed = self.gain * error / (stiffness * interval)
+        speed = self.gain * error * self.mean_diameter / (
+            self.material.normal_stiffness * length * self.contact_time)
         return float(np.clip(speed, -self.max_speed, self.max_speed))
 
     def _area_speed(self, interval: float) -> float:
@@ -209,7 +212,7 @@ class Platens:
         interval = steps * self.lmp.timestep
         for p in self.platens.values():
             if p.mode == "stress":
-                p.speed = self._servo_speed(p, interval)
+                p.speed = self._servo_speed(p)
         side = self._area_speed(interval)
         for p in self.platens.values():
             if p.mode == "area":

@@ -291,9 +291,11 @@ def test_platen_stl_tiles_the_rectangle_and_refuses_tiny_meshes(tmp_path):
 def test_mesh_wall_force_moving_wall_and_servo_target_change(tmp_path):
     """A sphere held between a platen that moves and a force-controlled servo platen.
 
-    Wall force = -particle force (to round-off); a platen moving at v deepens the
-    overlap by v t; the servo reaches its target within 2% and, after the equal-style
-    variable behind ``target_val`` is redefined between runs, the new target too.
+    Wall force = K^n delta (to round-off); a platen moving at v moves by v t exactly, also
+    across a velocity change between runs, and deepens the overlap by as much.  The servo
+    reaches its target within 2% (first-order approach, time constant |F| / (K^n v_max kp)
+    ~ 140 steps, so 2000 steps leave round-off), and after ``set_servo_target`` between
+    runs (``fix_modify servo/target_val``) the new target too.
     """
     mat = material("hysteretic")
     delta, dt = 0.01 * D, 1e-9
@@ -319,11 +321,13 @@ def test_mesh_wall_force_moving_wall_and_servo_target_change(tmp_path):
         assert f_wall[0] == pytest.approx(mat.normal_stiffness * delta, rel=1e-9)
         lmp.move_wall("right", (-1e-4, 0, 0))
         lmp.run(100)
-        lmp.move_wall("right", (0, 0, 0))
+        assert lmp.fix_vector("right", 9)[6] == pytest.approx(-1e-4 * 100 * dt, rel=1e-9)
+        lmp.move_wall("right", (0, 0, 0))  # velocity change between runs: exact, no jump
         lmp.run(1)
+        assert lmp.fix_vector("right", 9)[6] == pytest.approx(-1e-4 * 100 * dt, rel=1e-9)
         f_wall, _ = lmp.wall_force("right")
         assert f_wall[0] == pytest.approx(
-            mat.normal_stiffness * (delta + 1e-4 * 101 * dt), rel=1e-3
+            mat.normal_stiffness * (delta + 1e-4 * 100 * dt), rel=1e-9
         )
         lmp.run(2000)
         f_servo, _ = lmp.wall_force("servo")
