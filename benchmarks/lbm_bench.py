@@ -5,7 +5,8 @@ What one run does, in this order (nothing is compared across runs):
 1. measures the STREAM-copy bandwidth (:mod:`benchmarks.bandwidth`);
 2. times our plain BGK and PSM kernels (70 % FCC bed of spheres) in fp64 and fp32 through
    ``lbm.solver.FluidSolver`` (:mod:`benchmarks.ours`); MLUPS from the solver's ``'kernel'`` time;
-3. times the peer, lbmpy 2.0 SRT and PSM, same grid, same threads (:mod:`benchmarks.lbmpy_peer`);
+3. times the peer, lbmpy 2.0 SRT and PSM, same grid, same threads (:mod:`benchmarks.lbmpy_peer`),
+   its repetitions interleaved with ours so that load from elsewhere hits both sides of a ratio;
 4. computes bytes per update, roofline fractions and peer ratios (:mod:`benchmarks.roofline`);
 5. measures the cost of mapping 10,000 paper-sized spheres onto an 825 x 825 x 16 lattice as a
    fraction of one PSM step on that lattice.
@@ -85,7 +86,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _resolve(args) -> tuple[tuple[int, int, int], int, list[str]]:
+    """Grid, thread count and precisions from the options; sets the numba / OpenMP threads.
+
+    Raises SystemExit(2) with a message naming the option when a value is unusable.
+    """
     import numba
+
+    def fail(msg):
+        print(f"demlbm bench lbm: error: {msg}", file=sys.stderr)
+        raise SystemExit(2)
 
     if args.cells is not None:
         side = max(4, int(round(args.cells ** (1.0 / 3.0))))
@@ -94,40 +103,76 @@ def _resolve(args) -> tuple[tuple[int, int, int], int, list[str]]:
         shape = args.shape or (DEFAULT_SIDE,) * 3
     threads = args.threads or numba.config.NUMBA_NUM_THREADS
     if not 1 <= threads <= numba.config.NUMBA_NUM_THREADS:
-        raise SystemExit(f"--threads {threads}: between 1 and {numba.config.NUMBA_NUM_THREADS} "
-                         "(set NUMBA_NUM_THREADS to allow more)")
+        fail(f"--threads {threads}: between 1 and {numba.config.NUMBA_NUM_THREADS} "
+             "(set NUMBA_NUM_THREADS to allow more)")
     numba.set_num_threads(threads)
     os.environ["OMP_NUM_THREADS"] = str(threads)
     ranks = [int(r) for r in args.ranks.split(",") if r.strip()]
     if ranks != [1]:
-        raise SystemExit(f"--ranks {args.ranks}: only 1 rank is measured by this harness; "
-                         "multi-rank scaling is not implemented yet")
+        fail(f"--ranks {args.ranks}: only 1 rank is measured by this harness; "
+             "multi-rank scaling is not implemented yet")
     precisions = [s.strip() for s in args.precisions.split(",") if s.strip()]
     for prec in precisions:
         if prec not in ("fp64", "fp32"):
-            raise SystemExit(f"--precisions: {prec!r} is not fp64 or fp32")
+            fail(f"--precisions: {prec!r} is not fp64 or fp32")
     return shape, threads, precisions
 
 
-def _ours(shape, precision, kind, steps, reps) -> dict:
-    """Time one of our kernels; frees the solver before returning.
+def _measure(kind, prec, shape, threads, args, solid) -> tuple[dict, dict]:
+    """Time our kernel and its peer(s) *interleaved*: rep 1 ours, peer, (scalar peer), rep 2 ...
 
-    A kernel that makes the lattice unphysical (``LatticeInstability``: NaN, negative density)
-    is reported with ``mlups = None`` and the solver's message in ``error``, not timed.
+    Interleaving keeps the ratio honest on a shared machine: a burst of load from elsewhere
+    hits both sides of the ratio. Each side keeps its best repetition (after 2 warm-up steps).
+    Returns (ours, peers): ours as :func:`benchmarks.ours.summarise` (+ ``bed`` / ``error``),
+    peers ``{"peer": ..., "peer_scalar": ...}`` as :func:`benchmarks.lbmpy_peer.summarise`.
+
+    A kernel of ours that makes the lattice unphysical (``LatticeInstability``: NaN, negative
+    density) is reported with ``mlups = None`` and the solver's message in ``error``.
     """
     from lbm.diagnostics import LatticeInstability
 
-    solver = ours.make_solver(shape, precision)
-    bed = ours.add_bed(solver, shape) if kind == "psm" else None
+    cells = int(np.prod(shape))
+    solver = ours.make_solver(shape, prec)
+    mine = {"mlups": None, "mlups_wall": None, "seconds_per_step": None}
+    if kind == "psm":
+        mine["bed"] = ours.add_bed(solver, shape)
+    runners = {}
+    if solid is not None:
+        peer_kind = PEER_KIND[kind]
+        runners["peer"], _ = lbmpy_peer.make_runner(peer_kind, prec, shape, threads, True, solid)
+        if args.peer_scalar:
+            runners["peer_scalar"], _ = lbmpy_peer.make_runner(
+                peer_kind, prec, shape, threads, False, fields=runners["peer"].fields)
     try:
-        res = ours.time_steps(solver, int(np.prod(shape)), steps, reps)
+        ours.warm_up(solver)
     except LatticeInstability as err:
-        res = {"mlups": None, "mlups_wall": None, "seconds_per_step": None, "error": str(err)}
-    del solver
+        mine["error"] = str(err)
+    for runner in runners.values():
+        runner.run(2)
+    best_ours, best_peer = None, {}
+    for _ in range(args.repetitions):
+        if "error" not in mine:
+            try:
+                wall, phases = ours.run_steps(solver, args.steps)
+            except LatticeInstability as err:
+                mine["error"] = str(err)
+            else:
+                rep = ours.summarise(cells, args.steps, wall, phases)
+                if best_ours is None or rep["mlups"] > best_ours["mlups"]:
+                    best_ours = rep
+        for name, runner in runners.items():
+            t = runner.run(args.steps)
+            if name not in best_peer or t[0] < best_peer[name][0]:
+                best_peer[name] = t
+    if best_ours is not None and "error" not in mine:
+        mine.update(best_ours)
+    peers = {}
+    for name, runner in runners.items():
+        runner.check_finite(f"{PEER_KIND[kind]} {prec}")
+        peers[name] = lbmpy_peer.summarise(cells, args.steps, *best_peer[name])
+    del solver, runners
     gc.collect()
-    if bed is not None:
-        res["bed"] = bed
-    return res
+    return mine, peers
 
 
 def _mapping(shape, n_spheres, steps, reps) -> dict:
@@ -165,9 +210,23 @@ def _mapping(shape, n_spheres, steps, reps) -> dict:
     return out
 
 
+def _cpu_model() -> str:
+    """CPU model name from /proc/cpuinfo (Linux), else ``platform.machine()``."""
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except FileNotFoundError:
+        pass
+    return platform.machine()
+
+
 def _machine() -> dict:
-    return {"cpu": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
-            "loadavg": list(os.getloadavg()), "python": platform.python_version(),
+    """Machine state for the report; ``idle`` is False when the 1-min load exceeds 0.5 (noisy)."""
+    load = list(os.getloadavg())
+    return {"cpu": _cpu_model(), "cpus": os.cpu_count(), "loadavg": load,
+            "idle": bool(load[0] < 0.5), "python": platform.python_version(),
             "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
 
 
@@ -190,23 +249,9 @@ def run(args) -> dict:
     kernels = []
     for prec in precisions:
         for kind in ("bgk", "psm"):
-            mine = _ours(shape, prec, kind, args.steps, args.repetitions)
-            extra = OUR_PSM_EXTRA if kind == "psm" else {}
-            nbytes = population_bytes(prec, write_allocate=False) + sum(extra.values())
-            roof = roofline_mlups(bw["copy_gb_s"], nbytes)
-            entry = {"name": kind, "precision": prec, "mlups": mine["mlups"],
-                     "mlups_wall": mine["mlups_wall"], "bytes_per_update": nbytes,
-                     "bytes_per_update_with_write_allocate":
-                         population_bytes(prec, write_allocate=True) + sum(extra.values()),
-                     "extra_bytes_read": extra,
-                     "roofline_mlups": roof,
-                     "roofline_fraction": _ratio(mine["mlups"], roof),
-                     "seconds_per_step": mine["seconds_per_step"]}
-            for key in ("bed", "error"):
-                if key in mine:
-                    entry[key] = mine[key]
-            entry.update(_peer_entry(kind, prec, shape, threads, args, solid, bw, mine["mlups"])
-                         if use_peer else {"peer_mlups": None, "peer_ratio": None})
+            mine, peers = _measure(kind, prec, shape, threads, args, solid)
+            entry = _our_entry(kind, prec, mine, bw["copy_gb_s"])
+            entry.update(_peer_entry(kind, prec, peers, bw["copy_gb_s"], mine["mlups"]))
             kernels.append(entry)
     report["kernels"] = kernels
     if not args.no_mapping:
@@ -217,8 +262,9 @@ def run(args) -> dict:
     report["targets"] = targets(kernels)
     report["machine_end"] = _machine()
     report["conventions"] = {
-        "mlups": "cells * steps / seconds / 1e6; ours: solver.time_split['kernel'], best of "
-                 "repetitions after a warm-up step; peer: kernel call only",
+        "mlups": "cells * steps / seconds / 1e6; ours: solver.time_split['kernel'], peer: kernel "
+                 "call only (ghost copy apart); ours and peer repetitions interleaved, best of "
+                 "each after 2 warm-up steps",
         "bandwidth_gb_s": "numba prange copy with ordinary stores, (bytes read + written) / s, "
                           "best of 10, arrays of bandwidth.array_bytes each",
         "bytes_per_update": "STREAM convention like the bandwidth: 15 pdfs read + 15 written "
@@ -228,25 +274,40 @@ def run(args) -> dict:
     return report
 
 
-def _peer_entry(kind, prec, shape, threads, args, solid, bw, our_mlups) -> dict:
+def _our_entry(kind: str, prec: str, mine: dict, bandwidth_gb_s: float) -> dict:
+    """Report entry of one of our kernels: MLUPS, bytes per update, roofline and its fraction."""
+    extra = OUR_PSM_EXTRA if kind == "psm" else {}
+    nbytes = population_bytes(prec, write_allocate=False) + sum(extra.values())
+    roof = roofline_mlups(bandwidth_gb_s, nbytes)
+    entry = {"name": kind, "precision": prec, "mlups": mine["mlups"],
+             "mlups_wall": mine["mlups_wall"], "bytes_per_update": nbytes,
+             "bytes_per_update_with_write_allocate":
+                 population_bytes(prec, write_allocate=True) + sum(extra.values()),
+             "extra_bytes_read": extra, "roofline_mlups": roof,
+             "roofline_fraction": _ratio(mine["mlups"], roof),
+             "seconds_per_step": mine["seconds_per_step"]}
+    for key in ("bed", "error"):
+        if key in mine:
+            entry[key] = mine[key]
+    return entry
+
+
+def _peer_entry(kind: str, prec: str, peers: dict, bandwidth_gb_s: float, our_mlups) -> dict:
+    """Peer fields of a kernel entry (bgk <-> lbmpy srt, psm <-> lbmpy psm); None if no peer."""
+    if "peer" not in peers:
+        return {"peer_mlups": None, "peer_ratio": None}
     peer_kind = PEER_KIND[kind]
-    res = lbmpy_peer.time_peer(peer_kind, prec, shape, threads, args.steps, args.repetitions,
-                               vectorize=True, solid=solid if peer_kind == "psm" else None)
-    gc.collect()
+    res = peers["peer"]
     extra = _peer_psm_extra(prec) if peer_kind == "psm" else {}
     nbytes = population_bytes(prec, write_allocate=False) + sum(extra.values())
     out = {"peer_name": f"lbmpy {peer_kind}", "peer_mlups": res["mlups"],
            "peer_ratio": _ratio(our_mlups, res["mlups"]),
            "peer_mlups_with_ghost_copy": res["mlups_with_ghost_copy"],
            "peer_bytes_per_update": nbytes,
-           "peer_roofline_fraction": res["mlups"] / roofline_mlups(bw["copy_gb_s"], nbytes)}
-    if args.peer_scalar:
-        scalar = lbmpy_peer.time_peer(peer_kind, prec, shape, threads, args.steps,
-                                      args.repetitions, vectorize=False,
-                                      solid=solid if peer_kind == "psm" else None)
-        gc.collect()
-        out["peer_scalar_mlups"] = scalar["mlups"]
-        out["peer_scalar_ratio"] = _ratio(our_mlups, scalar["mlups"])
+           "peer_roofline_fraction": res["mlups"] / roofline_mlups(bandwidth_gb_s, nbytes)}
+    if "peer_scalar" in peers:
+        out["peer_scalar_mlups"] = peers["peer_scalar"]["mlups"]
+        out["peer_scalar_ratio"] = _ratio(our_mlups, peers["peer_scalar"]["mlups"])
     return out
 
 

@@ -161,43 +161,71 @@ def periodic_ghost_copy(f: np.ndarray) -> None:
                 f[i, j, nz - 1, c] = f[i, j, 1, c]
 
 
+class PeerRunner:
+    """One compiled lbmpy kernel bound to its fields; :meth:`run` advances and times it.
+
+    Several runners may share the same fields (e.g. the vectorised and the scalar kernel).
+    """
+
+    def __init__(self, kernel, fields: dict, omega: float = 1.0 / 0.8):
+        self.kernel = kernel
+        self.fields = fields
+        self.omega = omega
+        self._args = {k: v for k, v in fields.items() if k not in ("src", "dst")}
+
+    def run(self, steps: int) -> tuple[float, float]:
+        """``steps`` x (periodic ghost copy of src, kernel, swap); returns (kernel s, copy s)."""
+        t_kernel = t_copy = 0.0
+        fields = self.fields
+        for _ in range(steps):
+            src, dst = fields["src"], fields["dst"]
+            t0 = time.perf_counter()
+            periodic_ghost_copy(src)
+            t1 = time.perf_counter()
+            self.kernel(src=src, dst=dst, omega=self.omega, **self._args)
+            t2 = time.perf_counter()
+            t_copy += t1 - t0
+            t_kernel += t2 - t1
+            fields["src"], fields["dst"] = dst, src
+        return t_kernel, t_copy
+
+    def check_finite(self, name: str) -> None:
+        """Raise FloatingPointError if the interior populations are not finite."""
+        src = self.fields["src"]
+        if not np.isfinite(np.asarray(src[1:-1, 1:-1, 1:-1, :3], dtype=np.float64)).all():
+            raise FloatingPointError(f"peer {name}: non-finite populations after the run")
+
+
+def make_runner(kind: str, precision: str, shape: tuple[int, int, int], threads: int,
+                vectorize: bool = True, solid: np.ndarray | None = None,
+                fields: dict | None = None) -> tuple[PeerRunner, float]:
+    """Build a kernel (:func:`build_kernel`) on new or given fields; returns (runner, gen. s)."""
+    kernel, gen_s = build_kernel(kind, precision, threads, vectorize)
+    if fields is None:
+        fields = allocate(kind, precision, shape, solid)
+    return PeerRunner(kernel, fields), gen_s
+
+
 def time_peer(kind: str, precision: str, shape: tuple[int, int, int], threads: int,
               steps: int = 5, repetitions: int = 3, vectorize: bool = True,
               solid: np.ndarray | None = None) -> dict:
-    """MLUPS of one peer kernel: best repetition of ``steps`` steps, after one warm-up step.
+    """MLUPS of one peer kernel alone: best repetition of ``steps`` steps after 2 warm-up steps.
 
     Returns ``mlups`` (kernel only), ``mlups_with_ghost_copy`` (kernel + numba periodic copy,
     same repetition), ``ghost_copy_fraction`` and ``generate_s`` (code generation + compile).
     MLUPS = interior cells * steps / seconds / 1e6.
     """
-    kernel, gen_s = build_kernel(kind, precision, threads, vectorize)
-    fields = allocate(kind, precision, shape, solid)
-    cells = int(np.prod(shape))
-    args = {k: v for k, v in fields.items() if k not in ("src", "dst")}
-    src, dst = fields["src"], fields["dst"]
-    periodic_ghost_copy(src)  # warm-up: compile / load the copy
-    kernel(src=src, dst=dst, omega=1.0 / 0.8, **args)  # warm-up (first touch, loader)
-    best_kernel, best_total = np.inf, np.inf
-    for _ in range(repetitions):
-        t_kernel = t_copy = 0.0
-        for _ in range(steps):
-            t0 = time.perf_counter()
-            periodic_ghost_copy(src)
-            t1 = time.perf_counter()
-            kernel(src=src, dst=dst, omega=1.0 / 0.8, **args)
-            t2 = time.perf_counter()
-            t_copy += t1 - t0
-            t_kernel += t2 - t1
-            src, dst = dst, src
-        if t_kernel < best_kernel:
-            best_kernel, best_total = t_kernel, t_kernel + t_copy
-    if not np.isfinite(np.asarray(src[1:-1, 1:-1, 1:-1, :3], dtype=np.float64)).all():
-        raise FloatingPointError(f"peer {kind} {precision}: non-finite populations after the run")
-    return {
-        "mlups": cells * steps / best_kernel / 1e6,
-        "mlups_with_ghost_copy": cells * steps / best_total / 1e6,
-        "ghost_copy_fraction": (best_total - best_kernel) / best_total,
-        "generate_s": gen_s,
-        "steps": int(steps),
-        "repetitions": int(repetitions),
-    }
+    runner, gen_s = make_runner(kind, precision, shape, threads, vectorize, solid)
+    runner.run(2)  # warm-up: loader, copy compilation, first touch of both pdf fields
+    best = min((runner.run(steps) for _ in range(repetitions)), key=lambda t: t[0])
+    runner.check_finite(f"{kind} {precision}")
+    return {**summarise(int(np.prod(shape)), steps, *best), "generate_s": gen_s,
+            "steps": int(steps), "repetitions": int(repetitions)}
+
+
+def summarise(cells: int, steps: int, kernel_s: float, copy_s: float) -> dict:
+    """MLUPS of one repetition, kernel alone and with the ghost copy."""
+    total = kernel_s + copy_s
+    return {"mlups": cells * steps / kernel_s / 1e6,
+            "mlups_with_ghost_copy": cells * steps / total / 1e6,
+            "ghost_copy_fraction": copy_s / total}

@@ -72,26 +72,44 @@ def _split(solver) -> dict:
     return dict(getattr(solver, "time_split", {}) or {})
 
 
+def run_steps(solver, steps: int) -> tuple[float, dict]:
+    """Advance ``solver`` by ``steps``; returns (wall seconds, seconds per step of each phase).
+
+    The phases are the increments of ``solver.time_split`` ('kernel', 'mapping', 'forces').
+    """
+    before = _split(solver)
+    t0 = time.perf_counter()
+    solver.step(steps)
+    wall = time.perf_counter() - t0
+    after = _split(solver)
+    return wall, {k: (after[k] - before.get(k, 0.0)) / steps for k in after}
+
+
+def warm_up(solver) -> None:
+    """Two untimed steps: the first compiles (or loads the cache) and writes one population grid,
+    the second writes the other (``np.zeros`` pages are mapped on first write, so without this
+    the first timed step pays ~1 GB of page faults)."""
+    solver.step(2)
+
+
+def summarise(cells: int, steps: int, wall: float, phases: dict) -> dict:
+    """MLUPS of one timed repetition: from the 'kernel' phase when reported, else from wall."""
+    kernel_s = phases.get("kernel", 0.0) * steps
+    seconds = kernel_s if kernel_s > 0.0 else wall
+    return {"mlups": cells * steps / seconds / 1e6, "mlups_wall": cells * steps / wall / 1e6,
+            "seconds_per_step": {"wall": wall / steps, **phases}}
+
+
 def time_steps(solver, cells: int, steps: int, repetitions: int) -> dict:
-    """Best-of-``repetitions`` MLUPS of ``solver.step(steps)`` after a 1-step warm-up.
+    """Best-of-``repetitions`` MLUPS of ``solver.step(steps)`` after :func:`warm_up`.
 
     Returns ``mlups`` (from the ``'kernel'`` time when the solver reports one, else wall),
     ``mlups_wall``, and the per-step seconds of each ``time_split`` phase in the best repetition.
     """
-    solver.step(1)  # warm-up: numba compilation (or cache load), first touch
+    warm_up(solver)
     best = None
     for _ in range(repetitions):
-        before = _split(solver)
-        t0 = time.perf_counter()
-        solver.step(steps)
-        wall = time.perf_counter() - t0
-        after = _split(solver)
-        phases = {k: (after[k] - before.get(k, 0.0)) / steps for k in after}
+        wall, phases = run_steps(solver, steps)
         if best is None or wall < best[0]:
             best = (wall, phases)
-    wall, phases = best
-    kernel_s = phases.get("kernel", 0.0) * steps
-    seconds = kernel_s if kernel_s > 0.0 else wall
-    return {"mlups": cells * steps / seconds / 1e6, "mlups_wall": cells * steps / wall / 1e6,
-            "seconds_per_step": {"wall": wall / steps, **phases},
-            "steps": int(steps), "repetitions": int(repetitions)}
+    return {**summarise(cells, steps, *best), "steps": int(steps), "repetitions": int(repetitions)}

@@ -234,7 +234,7 @@ class BiaxialConfig:
     """Axial strains at which particle snapshots are stored."""
     sample_strain: float = 1e-3
     """Axial-strain interval between time-series samples."""
-    control_steps: int = 20
+    control_steps: int = 50
     """DEM steps between platen-control updates."""
     servo_gain: float = 0.2
     """Dimensionless gain of the stress-controlled platens (fraction of the force error

@@ -14,16 +14,25 @@ force plus the fluid's (:func:`coupler.fluid.fluid_normal_forces`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from coupler.checkpoint import DEM_FILE, read_checkpoint, restore_platens, write_checkpoint
 from coupler.config import Config
 from coupler.coupling import CoupledStepper, TimeStepPlan
-from coupler.fluid import (check_parameters, fluid_normal_forces, fluid_units, make_solver,
-                           platen_state)
+from coupler.fluid import (
+    check_parameters,
+    fluid_normal_forces,
+    fluid_units,
+    lattice_box,
+    make_solver,
+    platen_state,
+)
+from coupler.platens import NAMES
 from coupler.prepare import DemRun, load_specimen, open_dem_run
 from lbm.lattice import CS2
 from lbm.solver import FluidSolver
@@ -42,6 +51,10 @@ class CoupledRun:
     stepper: CoupledStepper
     initial_pore_pressure: float
     """Pressure the fluid was introduced at, Pa (relative to the reference density)."""
+    lattice_shape: tuple
+    lattice_origin: tuple
+    mass0: float = 0.0
+    """Fluid mass inside the platens at the start of the run (lattice units)."""
 
     @property
     def platens(self):
@@ -58,48 +71,66 @@ class CoupledRun:
                           advance=platens.advance)
 
     def fluid_row(self) -> dict[str, float]:
-        """Time-series columns of the fluid: mean pore pressure (Pa), fluid mass (lattice
-        units), its change relative to the start, and the largest lattice Mach number."""
+        """Time-series columns of the fluid: mean pore pressure (Pa), fluid mass inside the
+        platens (lattice units) and its change relative to the start of the run."""
         mass = self.solver.fluid_mass_lu()
         return {"pore_pressure": self.solver.mean_pressure_si(), "fluid_mass_lu": mass,
-                "fluid_mass_change_rel": mass / self._mass0 - 1.0,
+                "fluid_mass_change_rel": mass / self.mass0 - 1.0,
                 "lbm_step": float(self.solver.step_count)}
 
-    def start_books(self) -> None:
-        """Remember the fluid mass the run started with."""
-        self._mass0 = self.solver.fluid_mass_lu()
+    def checkpoint(self, directory: Path, progress: dict) -> None:
+        """Write a checkpoint (:mod:`coupler.checkpoint`) with the loop's ``progress``."""
+        progress = {**progress, "lattice_shape": list(self.lattice_shape),
+                    "lattice_origin": list(self.lattice_origin), "fluid_mass0_lu": self.mass0}
+        write_checkpoint(directory, self.dem.lmp, self.solver, self.dem.platens, progress)
 
     def close(self) -> None:
         self.dem.close()
 
 
 def open_coupled_run(config: Config, log_path: Path, *, compressibility: float | None = None,
-                     axial_strain: float = 0.0, max_solid_speed: float = 0.0) -> CoupledRun:
+                     axial_strain: float = 0.0, max_solid_speed: float = 0.0,
+                     checkpoint: Path | None = None) -> tuple[CoupledRun, dict]:
     """Open the prepared specimen of ``config`` with fluid (see the module docstring).
 
     ``compressibility`` (1/Pa) overrides ``[fluid]``; ``axial_strain`` sizes the lattice for
     the platen travel of a biaxial test; ``max_solid_speed`` (m/s) is checked against the
-    Mach limit before anything runs.
+    Mach limit before anything runs. With ``checkpoint`` (a directory of
+    :mod:`coupler.checkpoint`) the run continues from it instead. Returns the run and the
+    loop's progress counters of the checkpoint (empty for a new run).
     """
     units = fluid_units(config, compressibility)
     plan = TimeStepPlan.plan(units.dt, config.timestep)
     check_parameters(config, units, plan.dem_dt, max_solid_speed)
     packing, restart, _ = load_specimen(config)
+    progress, lattice_state, platen_attrs = {}, None, None
+    if checkpoint is not None:
+        lattice_state, platen_attrs, progress = read_checkpoint(checkpoint)
+        walls = tuple(float(platen_attrs[f"{n}_position"]) for n in NAMES)
+        packing = dataclasses.replace(packing, walls=walls)
+        restart = checkpoint / DEM_FILE
+        shape, origin = tuple(progress["lattice_shape"]), tuple(progress["lattice_origin"])
+    else:
+        shape, origin = lattice_box(config, packing.walls, axial_strain)
     dem = open_dem_run(config, log_path, packing, restart=restart)
     dem.lmp.timestep = plan.dem_dt
     dem.lmp.enable_hydrodynamics()
     dem.lmp.setup()
     dem.platens.read()
-    solver = make_solver(config, units, dem.platens, axial_strain)
-    solver.mach_limit = config.coupling.mach_limit
+    solver = make_solver(config, units, shape, origin)
     u0 = config.coupling.initial_pore_pressure
-    rho0 = 1.0 + units.pressure_to_lu(u0) / CS2
-    solver.set_equilibrium(np.full(solver.shape[::-1], rho0), np.zeros(3))
-    solver.set_platens(platen_state(dem.platens))
+    if lattice_state is None:
+        rho0 = 1.0 + units.pressure_to_lu(u0) / CS2
+        solver.set_equilibrium(np.full(solver.shape[::-1], rho0), np.zeros(3))
+        solver.set_platens(platen_state(dem.platens))
+    else:
+        solver.load_state(lattice_state)
+        restore_platens(dem.platens, platen_attrs)
     run = CoupledRun(config=config, dem=dem, units=units, plan=plan, solver=solver,
-                     stepper=CoupledStepper(dem.lmp, solver, plan), initial_pore_pressure=u0)
-    run.start_books()
-    return run
+                     stepper=CoupledStepper(dem.lmp, solver, plan), initial_pore_pressure=u0,
+                     lattice_shape=shape, lattice_origin=origin)
+    run.mass0 = progress.get("fluid_mass0_lu", solver.fluid_mass_lu())
+    return run, progress
 
 
 def lbm_steps_for(duration: float, units: UnitConverter) -> int:

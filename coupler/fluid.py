@@ -104,13 +104,10 @@ def fluid_normal_forces(solver: FluidSolver, platens: Platens) -> dict[str, floa
     }
 
 
-def make_solver(
-    config: Config, units: UnitConverter, platens: Platens, axial_strain: float
-) -> FluidSolver:
-    """The run's :class:`lbm.solver.FluidSolver` with the platens in place."""
-    shape, origin = lattice_box(config, platens.walls, axial_strain)
+def make_solver(config: Config, units: UnitConverter, shape, origin) -> FluidSolver:
+    """The run's :class:`lbm.solver.FluidSolver` on the box of :func:`lattice_box`."""
     solver = FluidSolver(shape=shape, units=units, origin=origin, precision="fp64", walls=True)
-    solver.set_platens(platen_state(platens))
+    solver.mach_limit = config.coupling.mach_limit
     return solver
 
 

@@ -34,7 +34,7 @@ import numpy as np
 
 from coupler.liggghts import Liggghts, write_platen_stl
 from coupler.materials import ContactMaterial
-from coupler.specimen import WALL_TYPE, Domain, Packing
+from coupler.specimen import Domain, Packing
 from coupler.stress import wall_stress
 
 NAMES = ("left", "right", "bottom", "top")
@@ -42,8 +42,6 @@ NAMES = ("left", "right", "bottom", "top")
 _AXIS = {"left": 0, "right": 0, "bottom": 1, "top": 1}
 _INWARD = {"left": 1.0, "right": -1.0, "bottom": 1.0, "top": -1.0}
 MODES = ("velocity", "stress", "area")
-WALL_FIX = "platens"
-"""ID of the ``fix wall/gran`` holding all four meshes."""
 WALL_CONTACTS = "platen_contacts"
 """ID of the ``compute wall/gran/local id force`` of the platens."""
 
@@ -73,8 +71,9 @@ class Platen:
 class Platens:
     """The four platens of one LIGGGHTS run and their control loop.
 
-    ``create`` writes the STL strips (``platen_length`` long, spanning the slab in z), makes
-    the mesh fixes, one ``wall/gran`` over all four meshes and the contact compute.
+    Writes the STL strips (``platen_length`` long, spanning the slab in z), adds them as
+    mesh walls (one ``wall/gran`` over the four meshes, in the order of :data:`NAMES`) and
+    defines the wall-contact compute.
     """
 
     def __init__(
@@ -114,19 +113,9 @@ class Platens:
         z = (domain.lo[2], domain.hi[2])
         for name in NAMES:
             centre = cy if self.platens[name].axis == 0 else cx
-            path = write_platen_stl(
-                workdir / f"platen_{name}.stl",
-                "xy"[_AXIS[name]],
-                self._origin[name],
-                (centre - half, centre + half),
-                z,
-            )
-            self.lmp.command(f"fix {name} all mesh/surface/stress file {path} type {WALL_TYPE}")
-        # LIGGGHTS 3.8's wall/gran parser rejects 'tangential_damping off' before 'mesh'.
-        model = self.material.wall_model().replace(" tangential_damping off", "")
-        self.lmp.command(
-            f"fix {WALL_FIX} all wall/gran {model} mesh n_meshes 4 meshes " + " ".join(NAMES)
-        )
+            path = write_platen_stl(workdir / f"platen_{name}.stl", "xy"[_AXIS[name]],
+                                    self._origin[name], (centre - half, centre + half), z)
+            self.lmp.add_mesh_wall(name, path, self.material)
         for name in NAMES:
             self.lmp.move_wall(name, (0.0, 0.0, 0.0))
         self.lmp.commands(

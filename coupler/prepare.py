@@ -6,7 +6,8 @@ Stages, in one LIGGGHTS run:
 1. Loose, overlap-free grid placement (:func:`coupler.specimen.loose_packing`).
 2. Consolidation with the *frictionless* material (standard practice for a dense specimen:
    friction and rolling friction 0), all four platens stress-controlled at sigma_c, until
-   equilibrium (below).
+   equilibrium (below).  Global viscous damping is on in stages 2-4
+   (:meth:`DemRun.set_damping`), never while shearing.
 3. Friction restored to ``[material] friction`` (the property is redefined in place, checked
    in this build), equilibrium again.  This is the specimen: LIGGGHTS restart file (contact
    history included) + HDF5 (particles, platens, porosity, measures).
@@ -70,6 +71,22 @@ class DemRun:
         )
         return row, particles, sigma_p
 
+    def set_damping(self, on: bool) -> None:
+        """Global viscous damping for equilibration (``fix viscous``), off for shearing.
+
+        gamma = m omega_0 with omega_0 = sqrt(K^n / m) of a mean sphere (damping ratio 0.5 of
+        a contact): hysteretic contacts oscillating below their largest overlap are elastic
+        (Eq. 6 unloads and reloads at E_r K^n), so without it a packing rings for ever.
+        """
+        if on:
+            s = self.config.specimen
+            d = 0.5 * (s.min_diameter + s.max_diameter)
+            mass = s.density * math.pi / 6.0 * d**3
+            gamma = math.sqrt(self.material.normal_stiffness * mass)
+            self.lmp.command(f"fix damping all viscous {gamma!r}")
+        else:
+            self.lmp.command("unfix damping")
+
     def set_friction(self, friction: float | None) -> None:
         """Redefine the material's properties with a new contact friction (None: the config's)."""
         self.material = contact_material(self.config, friction)
@@ -105,7 +122,7 @@ def open_dem_run(
     """
     s = config.specimen
     material = contact_material(config, friction)
-    lmp = Liggghts(log_path, screen=True)
+    lmp = Liggghts(log_path)
     if restart is not None:
         lmp.commands(sp.restart_commands(restart, s.max_diameter))
         lmp.commands(material.property_commands())
@@ -212,6 +229,7 @@ def run_prepare(config: Config, json_summary: bool = False) -> dict:
     run = open_dem_run(
         config, out / "prepare.log", packing, friction=s.consolidation_friction, data_file=data_file
     )
+    run.set_damping(True)
     run.platens.set_stress(NAMES, s.confining_stress)
     consolidation = equilibrate(run, "consolidation (frictionless)")
     run.set_friction(None)

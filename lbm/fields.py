@@ -50,7 +50,10 @@ def moments(f, force):
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
 def set_equilibrium(f, rho, u):
-    """Set ``f`` to the shifted equilibrium (Eq. 15) of ``rho`` (nz, ny, nx), ``u`` (nz, ny, nx, 3)."""
+    """Set ``f`` to the shifted equilibrium (Eq. 15).
+
+    ``rho`` (nz, ny, nx) lattice density, ``u`` (nz, ny, nx, 3) lattice velocity.
+    """
     nz, ny, nx = f.shape[1], f.shape[2], f.shape[3]
     for z in prange(nz):
         for y in range(ny):

@@ -11,10 +11,9 @@ force -> swap -> platens advance by ``velocity * dt`` (covering / uncovering cel
 instability check. Forces on particles and platens are those of the last step.
 """
 
-from dataclasses import dataclass, field
 import time
+from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 
 from lbm.diagnostics import check_stats
@@ -25,6 +24,9 @@ from lbm.lattice import CS2, Q
 from lbm.solids import map_spheres
 from lbm.walls import fluid_rectangle, move_rectangle, strip_offsets, wall_step
 
+MAGIC = 3.0 / 16.0
+#: z planes are split into this many chunks for the force sums (see psm_step)
+FORCE_CHUNKS = 8
 _PRECISIONS = {"fp64": np.float64, "fp32": np.float32}
 _WALLS = {True: "xy", False: "", "xy": "xy", "y": "y", "": ""}
 
@@ -81,12 +83,18 @@ class FluidSolver:
         in x and z (channel flows). False: fully periodic.
     mach_limit : float
         Largest allowed ``|u|/c_s`` before :class:`lbm.diagnostics.LatticeInstability`.
+    collision : "bgk" or "trt"
+        "bgk": the paper's single relaxation time (Eq. 13). "trt": two relaxation times
+        with the "magic" product ``(tau - 1/2)(tau_odd - 1/2) = 3/16``, which makes the
+        bounce-back/PSM wall location independent of tau (same viscosity, Eq. 14).
     """
 
     def __init__(self, shape, units, origin=(0.0, 0.0, 0.0), precision="fp64", walls=True,
-                 mach_limit=0.3):
+                 mach_limit=0.3, collision="bgk"):
         if precision not in _PRECISIONS:
             raise ValueError(f"precision must be 'fp64' or 'fp32', got {precision!r}")
+        if collision not in ("bgk", "trt"):
+            raise ValueError(f"collision must be 'bgk' or 'trt', got {collision!r}")
         if walls not in _WALLS:
             raise ValueError(f"walls must be True, False, 'xy' or 'y', got {walls!r}")
         nx, ny, nz = (int(n) for n in shape)
@@ -98,6 +106,9 @@ class FluidSolver:
         self.precision = precision
         self.walls = _WALLS[walls]
         self.mach_limit = float(mach_limit)
+        self.collision = collision
+        tau = units.tau
+        self._omega_m = 1.0 / tau if collision == "bgk" else 1.0 / (0.5 + MAGIC / (tau - 0.5))
         dtype = _PRECISIONS[precision]
         self._f = np.zeros((Q, nz, ny, nx), dtype)
         self._g = np.zeros_like(self._f)
@@ -184,9 +195,13 @@ class FluidSolver:
         self._vels = np.ascontiguousarray(vels)
         self._omegas = np.ascontiguousarray(omegas)
         self._radii = np.ascontiguousarray(radii)
-        self._acc = np.zeros((numba.config.NUMBA_NUM_THREADS, len(centres), 6))
+        self._acc = np.zeros((self._force_chunks(), len(centres), 6))
         self._particle_force = np.zeros((len(centres), 6))
         map_spheres(self._centres, self._radii, self._period > 0, self._eps, self._ids)
+
+    def _force_chunks(self):
+        """Fixed number of z chunks for the force sums: reproducible for any thread count."""
+        return min(self.shape[2], FORCE_CHUNKS)
 
     def set_body_force(self, force_density_si):
         """Uniform body force per unit volume, N/m^3, shape (3,)."""
@@ -194,7 +209,11 @@ class FluidSolver:
         self._body_force = u.force_to_lu(np.asarray(force_density_si, float) * u.dx**3)
 
     def set_equilibrium(self, density_lu, velocity_si):
-        """Initialise every cell at equilibrium: density (nz,ny,nx) lattice, velocity (nz,ny,nx,3) m/s."""
+        """Set every cell to equilibrium (Eq. 15).
+
+        ``density_lu`` (nz, ny, nx) or scalar, lattice units; ``velocity_si``
+        (nz, ny, nx, 3) or broadcastable, m/s.
+        """
         rho = np.broadcast_to(np.asarray(density_lu, float), self._f.shape[1:])
         vel = np.broadcast_to(self.units.velocity_to_lu(np.asarray(velocity_si, float)),
                               self._f.shape[1:] + (3,))
@@ -214,14 +233,15 @@ class FluidSolver:
                                      i1 if "x" in self.walls else nx, j0 + 1, j1])
                 else:
                     fbox = np.array([0, nx, 0, ny])
-                psm_step(self._f, self._g, tau, self._eps, self._ids, self._centres,
+                psm_step(self._f, self._g, tau, self._omega_m, self._eps, self._ids, self._centres,
                          self._vels, self._omegas, self._period, fbox, self._acc, self._stats)
             else:
-                bgk_step(self._f, self._g, 1.0 / tau, self._stats)
+                bgk_step(self._f, self._g, 1.0 / tau, self._omega_m, self._stats)
             if self.walls:
-                wall_step(self._f, self._g, self._rect, "x" in self.walls, self._platen_v_lu,
-                          tau, self._eps, self._ids, self._centres, self._vels, self._omegas,
-                          self._period, self._acc, self._wacc)
+                wall_step(self._f, self._g, self._rect, "x" in self.walls,
+                          self._wall_velocity(), tau, self._omega_m, self._eps, self._ids,
+                          self._centres, self._vels, self._omegas, self._period, self._acc,
+                          self._wacc)
             if self._body_force.any():
                 add_body_force(self._g, self._body_force)
             self._f, self._g = self._g, self._f
@@ -231,11 +251,37 @@ class FluidSolver:
             if self.walls:
                 w = self._wacc.sum(axis=0)
                 self._strip += w[:, 0]
-                self._platen_force = w[:, 1:4]
+                self._platen_force = w[:, 1:4] * self._area_ratio()[:, None]
                 self._advance_platens()
             self.time_split["forces"] += time.perf_counter() - t1
             self.step_count += 1
             check_stats(self._stats, self.step_count, self.mach_limit, self._f)
+
+    def _wall_velocity(self):
+        """Platen velocities for the moving-wall term, (4, 3) lattice units.
+
+        The lattice fluid column between two platens has the lattice length
+        ``L_lat = i1 - i0 + 1`` (halfway bounce-back at the lattice faces), the physical
+        one ``L = x_max - x_min``. For the lattice density to follow the physical volume
+        (``rho V = const``), the column must be compressed at the physical strain rate, so
+        the normal velocity in the moving-wall term is scaled by ``L_lat / L`` (a factor
+        ``1 + O(1/L)``; the platen positions advance with the true velocity).
+        """
+        v = self._platen_v_lu.copy()
+        i0, i1, j0, j1 = self._rect
+        p = self._platen_lu
+        if "x" in self.walls:
+            v[:2, 0] *= (i1 - i0 + 1) / (p[1] - p[0])
+        v[2:, 1] *= (j1 - j0 + 1) / (p[3] - p[2])
+        return v
+
+    def _area_ratio(self):
+        """(4,) physical / lattice area of each platen (the transverse lengths' ratio)."""
+        i0, i1, j0, j1 = self._rect
+        p = self._platen_lu
+        rx = (p[1] - p[0]) / (i1 - i0 + 1) if "x" in self.walls else 1.0
+        ry = (p[3] - p[2]) / (j1 - j0 + 1)
+        return np.array([ry, ry, rx, rx])
 
     def _advance_platens(self):
         v = self._platen_v_lu
@@ -257,7 +303,8 @@ class FluidSolver:
         """(4, 3) N: fluid force on the x-min, x-max, y-min, y-max platens, last step.
 
         Relative to the reference pressure (the fluid at rest at the reference density
-        exerts no force), from the momentum exchange of the bounce-back links.
+        exerts no force), from the momentum exchange of the bounce-back links, scaled by
+        the platen's physical / lattice area (its lattice face spans whole cells).
         """
         return self.units.force_to_si(self._platen_force.copy())
 
@@ -267,7 +314,8 @@ class FluidSolver:
         p = u.length_to_si(self._platen_lu + 0.5)
         return p + np.repeat(self.origin[:2], 2)
 
-    def _fluid_slice(self):
+    def fluid_cells(self):
+        """Index ``(slice_z, slice_y, slice_x)`` of the fluid cells between the platens."""
         i0, i1, j0, j1 = self._rect
         return (slice(None), slice(j0, j1 + 1), slice(i0, i1 + 1))
 
@@ -289,21 +337,30 @@ class FluidSolver:
         Mass of the fluid cells minus the strip books of :mod:`lbm.walls` (the lattice
         fluid inside particles is included: the PSM keeps it on the lattice).
         """
-        rho = self.density_lu()[self._fluid_slice()]
+        rho = self.density_lu()[self.fluid_cells()]
         return float(rho.sum() - self._strip.sum())
 
     def fluid_momentum_lu(self):
         """(3,) lattice momentum of the fluid cells inside the platens."""
         rho, u = moments(self._f, self._body_force)
-        s = self._fluid_slice()
+        s = self.fluid_cells()
         return (rho[s][..., None] * u[s]).sum(axis=(0, 1, 2))
+
+    def pore_volume_si(self):
+        """Volume between the platens, m^3 (box volume if periodic)."""
+        p = self.platen_positions_si()
+        nx, ny, nz = self.shape
+        dx = self.units.dx
+        lx = p[1] - p[0] if "x" in self.walls else nx * dx
+        ly = p[3] - p[2] if "y" in self.walls else ny * dx
+        return lx * ly * nz * dx
 
     def mean_pressure_si(self):
         """Mean pore pressure inside the platens relative to the reference, Pa.
 
         Cells are weighted by their fluid fraction ``1 - eps_1 - eps_2``.
         """
-        s = self._fluid_slice()
+        s = self.fluid_cells()
         rho = self.density_lu()[s]
         phi = 1.0 - self._eps[(slice(None),) + s].astype(np.float64).sum(axis=0)
         return float(self.units.pressure_to_si(CS2 * ((rho - 1.0) * phi).sum() / phi.sum()))
@@ -330,5 +387,5 @@ class FluidSolver:
                              f"this solver {self._f.shape} {self._f.dtype}")
         for k in self._STATE_KEYS:
             setattr(self, k, np.array(d[k.lstrip("_")], copy=True))
-        self._acc = np.zeros((numba.config.NUMBA_NUM_THREADS, len(self._centres), 6))
+        self._acc = np.zeros((self._force_chunks(), len(self._centres), 6))
         self.step_count = int(d["step_count"])

@@ -25,8 +25,8 @@ force; the paper's "multiply by dx^3/dt" omits the density and the per-step fact
 ``dx/dt``; the consistent SI factor is ``rho dx^4 / dt^2``.
 """
 
-from dataclasses import dataclass
 import math
+from dataclasses import dataclass
 
 from lbm.lattice import CS2
 

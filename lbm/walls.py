@@ -38,13 +38,12 @@ must leave at least one cell inside each platen (``1 <= i0``, ``i1 <= nx - 2``).
 
 import math
 
-import numba
 import numpy as np
 from numba import njit, prange
 
 from lbm.kernels import FASTMATH
 from lbm.kernels.rows import collide_bgk_row, collide_psm_row, moments_row, solid_row
-from lbm.lattice import E, OPP, Q, W
+from lbm.lattice import OPP, E, Q, W
 
 
 def fluid_rectangle(platens_lu, shape, xwall=True):
@@ -94,7 +93,7 @@ def _gather_cell_walls(f, z, y, x, rect, xwall, vw, buf, wacc):
     ``xwall`` says whether x is bounded by platens (else periodic). ``wacc[w]`` (4,)
     accumulates, per platen, the injected mass and the force (x, y, z) on the platen.
     """
-    nz, ny, nx = f.shape[1], f.shape[2], f.shape[3]
+    nz, nx = f.shape[1], f.shape[3]
     i0, i1, j0, j1 = rect[0], rect[1], rect[2], rect[3]
     rho_w = 1.0
     for q in range(Q):
@@ -148,23 +147,26 @@ def _gather_cell_walls(f, z, y, x, rect, xwall, vw, buf, wacc):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _update_range(f, g, z, y, x0, x1, rect, xwall, vw, tau, eps, ids, centres, vels, omegas, period,
-                  buf, mom, sol, acc, tid, wacc):
+def _update_range(f, g, z, y, x0, x1, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels,
+                  omegas, period, buf, mom, sol, acc, chunk, wacc):
     for x in range(x0, x1):
         _gather_cell_walls(f, z, y, x, rect, xwall, vw, buf, wacc)
     moments_row(buf, x0, x1, mom)
     if solid_row(eps, ids, z, y, x0, x1, mom, tau, centres, vels, omegas, period, sol, acc,
-                 tid, x0, x1):
-        collide_psm_row(buf, x0, x1, mom, sol, 1.0 / tau, g, z, y)
+                 chunk, x0, x1):
+        collide_psm_row(buf, x0, x1, mom, sol, 1.0 / tau, omega_m, g, z, y)
     else:
-        collide_bgk_row(buf, x0, x1, mom, 1.0 / tau, g, z, y)
+        collide_bgk_row(buf, x0, x1, mom, 1.0 / tau, omega_m, g, z, y)
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
-def wall_step(f, g, rect, xwall, vw, tau, eps, ids, centres, vels, omegas, period, acc, wacc):
+def wall_step(f, g, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels, omegas, period, acc,
+              wacc):
     """Redo the update of the perimeter cells of the fluid rectangle with the platens.
 
-    Call after the bulk kernel of the same step (same ``f``, ``g``, ``acc``).
+    Call after the bulk kernel of the same step (same ``f``, ``g``, ``acc``; forces of
+    the perimeter cells are added to ``acc[chunk]`` with the chunks of
+    :func:`lbm.kernels.psm.psm_step`).
 
     Parameters
     ----------
@@ -183,21 +185,22 @@ def wall_step(f, g, rect, xwall, vw, tau, eps, ids, centres, vels, omegas, perio
     nz = f.shape[1]
     i0, i1, j0, j1 = rect[0], rect[1], rect[2], rect[3]
     wacc[:] = 0.0
-    for z in prange(nz):
-        tid = numba.get_thread_id()
+    nchunk = acc.shape[0]
+    for c in prange(nchunk):
         buf = np.empty((Q, nx))
         mom = np.empty((5, nx))
         sol = np.empty((9, nx))
-        wz = wacc[z]
-        for y in range(j0, j1 + 1):
-            if y == j0 or y == j1:
-                _update_range(f, g, z, y, i0, i1 + 1, rect, xwall, vw, tau, eps, ids, centres,
-                              vels, omegas, period, buf, mom, sol, acc, tid, wz)
-            elif xwall:
-                _update_range(f, g, z, y, i0, i0 + 1, rect, xwall, vw, tau, eps, ids, centres,
-                              vels, omegas, period, buf, mom, sol, acc, tid, wz)
-                _update_range(f, g, z, y, i1, i1 + 1, rect, xwall, vw, tau, eps, ids, centres,
-                              vels, omegas, period, buf, mom, sol, acc, tid, wz)
+        for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
+            wz = wacc[z]
+            for y in range(j0, j1 + 1):
+                if y == j0 or y == j1:
+                    _update_range(f, g, z, y, i0, i1 + 1, rect, xwall, vw, tau, omega_m, eps,
+                                  ids, centres, vels, omegas, period, buf, mom, sol, acc, c, wz)
+                elif xwall:
+                    _update_range(f, g, z, y, i0, i0 + 1, rect, xwall, vw, tau, omega_m, eps,
+                                  ids, centres, vels, omegas, period, buf, mom, sol, acc, c, wz)
+                    _update_range(f, g, z, y, i1, i1 + 1, rect, xwall, vw, tau, omega_m, eps,
+                                  ids, centres, vels, omegas, period, buf, mom, sol, acc, c, wz)
 
 
 @njit(cache=True)

@@ -1,7 +1,7 @@
 """Smoke test of ``demlbm bench lbm``: the harness runs on a tiny grid and reports every key.
 
 Asserts nothing about time (performance.md: tests never assert on time); the peer (lbmpy, an
-optional extra) is skipped here to stay well under 30 s.
+optional extra) and fp32 are skipped so that even a cold numba cache stays under 30 s.
 """
 
 import json
@@ -14,7 +14,8 @@ KERNEL_KEYS = {"name", "precision", "mlups", "bytes_per_update", "roofline_fract
 
 
 def test_bench_lbm_json_has_the_report_keys(capsys):
-    code = main(["--json", "--shape", "16", "--no-peer", "--steps", "1", "--repetitions", "1",
+    code = main(["--json", "--shape", "16", "--no-peer", "--precisions", "fp64",
+                 "--steps", "1", "--repetitions", "1",
                  "--bandwidth-bytes", "8000000", "--mapping-shape", "48x48x16",
                  "--mapping-spheres", "20"])
     report = json.loads(capsys.readouterr().out)
@@ -22,7 +23,7 @@ def test_bench_lbm_json_has_the_report_keys(capsys):
     assert TOP_KEYS <= report.keys()
     assert report["shape"] == [16, 16, 16] and report["cells"] == 16**3
     names = {(k["name"], k["precision"]) for k in report["kernels"]}
-    assert names == {(n, p) for n in ("bgk", "psm") for p in ("fp64", "fp32")}
+    assert names == {("bgk", "fp64"), ("psm", "fp64")}
     for k in report["kernels"]:
         assert KERNEL_KEYS <= k.keys()
         assert k["bytes_per_update"] == {"fp64": 240, "fp32": 120}[k["precision"]] + (

@@ -9,7 +9,7 @@ from lbm.lattice import Q
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
-def bgk_step(f, g, omega, stats):
+def bgk_step(f, g, omega, omega_m, stats):
     """One time step ``g = collide(stream(f))`` on the whole box.
 
     Parameters
@@ -20,6 +20,8 @@ def bgk_step(f, g, omega, stats):
         Receives the shifted post-collision populations of this step.
     omega : float
         ``1 / tau``.
+    omega_m : float
+        Odd-moment rate; ``omega`` for BGK, see :func:`lbm.kernels.rows.collide_bgk_row`.
     stats : (nz, 3) float64, out
         Per z plane: min density, max ``u.u``, and a NaN-propagating sum.
     """
@@ -35,4 +37,4 @@ def bgk_step(f, g, omega, stats):
             gather_row_periodic(f, z, y, buf)
             moments_row(buf, 0, nx, mom)
             row_stats(mom, 0, nx, st)
-            collide_bgk_row(buf, 0, nx, mom, omega, g, z, y)
+            collide_bgk_row(buf, 0, nx, mom, omega, omega_m, g, z, y)

@@ -19,7 +19,7 @@ import numpy as np
 from numba import njit
 
 from lbm.kernels import FASTMATH
-from lbm.lattice import E, OPP, Q, W
+from lbm.lattice import OPP, E, Q, W
 
 PAIRS = np.array([q for q in range(1, Q) if q < OPP[q]], dtype=np.int64)
 EF = E.astype(np.float64)
@@ -104,8 +104,13 @@ def row_stats(mom, x0, x1, stats):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def collide_bgk_row(buf, x0, x1, mom, omega, out, z, y):
-    """BGK collision (Eq. 13) of cells ``x0:x1``; writes ``out[q, z, y, x]`` (shifted)."""
+def collide_bgk_row(buf, x0, x1, mom, omega, omega_m, out, z, y):
+    """BGK collision (Eq. 13) of cells ``x0:x1``; writes ``out[q, z, y, x]`` (shifted).
+
+    With ``omega_m != omega`` this is the two-relaxation-time (TRT) variant: the even
+    part of each pair relaxes with ``omega = 1/tau`` (viscosity), the odd part with
+    ``omega_m``; ``omega_m == omega`` is exactly BGK.
+    """
     drho, ux, uy, uz, rho = mom[0], mom[1], mom[2], mom[3], mom[4]
     o0 = out[0, z, y]
     b0 = buf[0]
@@ -131,8 +136,10 @@ def collide_bgk_row(buf, x0, x1, mom, omega, out, z, y):
             odd = wq * 3.0 * r * eu
             fq = bq[x]
             fo = bo[x]
-            oq[x] = fq + omega * (even + odd - fq)
-            oo[x] = fo + omega * (even - odd - fo)
+            dp = omega * (even - 0.5 * (fq + fo))
+            dm = omega_m * (odd - 0.5 * (fq - fo))
+            oq[x] = fq + dp + dm
+            oo[x] = fo + dp - dm
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -158,13 +165,13 @@ def solid_row(eps, ids, z, y, x0, x1, mom, tau, centres, vels, omegas, period, s
         ``sol[0]`` total weight ``B(eps_1+eps_2, tau)`` (Eq. 22); ``sol[1+4s]`` weight of
         slot s, ``B eps_s / (eps_1+eps_2)``; ``sol[2+4s:5+4s]`` solid velocity of slot s,
         ``U_s = v + omega x r`` with ``r`` from the particle centre to the cell centre.
-    acc : (nthreads, N, 6) float64, in/out
-        Per-thread sums of the hydrodynamic force (0:3) and torque (3:6) on each particle.
+    acc : (nchunk, N, 6) float64, in/out
+        Per-chunk sums of the hydrodynamic force (0:3) and torque (3:6) on each particle.
         Per cell and slot, ``sum_i Omega_i^S e_i = rho (U_s - u)`` (Eq. 20 summed), so the
         force on the particle is ``B_s rho (u - U_s)`` (Eq. 23 with the sign of the
         reaction) and the torque ``r x F`` (Eq. 24).
     tid : int
-        Thread index into ``acc``.
+        Chunk index into ``acc`` (see :func:`lbm.kernels.psm.psm_step`).
     fx0, fx1 : int
         Forces are accumulated only for cells ``fx0 <= x < fx1`` (cells whose update is
         redone by the wall pass, or that lie inside a platen, are excluded by the caller).
@@ -225,12 +232,13 @@ def solid_row(eps, ids, z, y, x0, x1, mom, tau, centres, vels, omegas, period, s
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def collide_psm_row(buf, x0, x1, mom, sol, omega, out, z, y):
+def collide_psm_row(buf, x0, x1, mom, sol, omega, omega_m, out, z, y):
     """Partially saturated cells collision (Eqs. 20-21, two solids superposed).
 
     ``f_i+ = f_i + (1 - B) (f_i^eq(u) - f_i)/tau
     + sum_s B_s [f_-i - f_i + f_i^eq(rho, U_s) - f_-i^eq(rho, u)]``
-    with ``B = sum_s B_s`` from :func:`solid_row`. Writes ``out[q, z, y, x0:x1]``.
+    with ``B = sum_s B_s`` from :func:`solid_row`. Writes ``out[q, z, y, x0:x1]``. The
+    fluid part is TRT when ``omega_m != omega`` (see :func:`collide_bgk_row`).
     """
     drho, ux, uy, uz, rho = mom[0], mom[1], mom[2], mom[3], mom[4]
     bt, b1, b2 = sol[0], sol[1], sol[5]
@@ -273,7 +281,8 @@ def collide_psm_row(buf, x0, x1, mom, sol, omega, out, z, y):
             sodd = wq * 3.0 * r * (b1[x] * e1 + b2[x] * e2)
             fq = bq[x]
             fo = bo[x]
-            fl = (1.0 - bt[x]) * omega
             sb = bt[x]
-            oq[x] = fq + fl * (even + odd - fq) + sb * (fo - fq) + seven + sodd - sb * (even - odd)
-            oo[x] = fo + fl * (even - odd - fo) + sb * (fq - fo) + seven - sodd - sb * (even + odd)
+            dp = (1.0 - sb) * omega * (even - 0.5 * (fq + fo))
+            dm = (1.0 - sb) * omega_m * (odd - 0.5 * (fq - fo))
+            oq[x] = fq + dp + dm + sb * (fo - fq) + seven + sodd - sb * (even - odd)
+            oo[x] = fo + dp - dm + sb * (fq - fo) + seven - sodd - sb * (even + odd)

@@ -1,7 +1,7 @@
 """The result record every validation case returns."""
 
-from dataclasses import asdict, dataclass, field
 import os
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 

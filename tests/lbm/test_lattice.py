@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from lbm.lattice import CS2, E, OPP, Q, W
+from lbm.lattice import CS2, OPP, E, Q, W
 
 
 def test_d3q15_has_fifteen_distinct_velocities():

@@ -1,0 +1,154 @@
+"""DEM-only biaxial tests of the prepared specimen (paper Section 3, Fig. 3a).
+
+The top and bottom platens move inward at V_N (``[biaxial] platen_velocity``, or the V_N
+giving ``inertial_number`` at the initial p', see :func:`coupler.stress.platen_velocity_for`).
+The side platens follow one of two rules:
+
+``cv``       constant area (DEM-CV, the paper's undrained reference): width = A_0 / height at
+             the end of every control interval (:class:`coupler.platens.Platens`).
+``drained``  stress-controlled at the confining stress sigma_c.
+
+:class:`Recorder` samples the time series, writes particle snapshots at the configured
+strains (HDF5 + VTK) and shows progress; the coupled (fluid) mode reuses it.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from coupler.config import Config
+from coupler.output import ResultFile
+from coupler.platens import NAMES
+from coupler.plots import plot_result
+from coupler.prepare import DemRun, equilibrate, load_specimen, open_dem_run
+from coupler.specimen import area_porosity
+from coupler.stress import inertial_number, platen_velocity_for, strains
+from coupler.vtk import write_particles_vtk
+
+MODES = ("cv", "drained")
+
+
+class Recorder:
+    """Time series, snapshots and progress of one shearing run.
+
+    ``sample(extra)`` measures the run (contact and wall stresses, strains, platens, I) and
+    appends one row (plus the ``extra`` columns, e.g. pore pressure) to the HDF5 file;
+    particle snapshots are written when the axial strain passes the next snapshot strain.
+    """
+
+    def __init__(self, run: DemRun, h5: ResultFile, vtk_dir: Path, strain_final: float):
+        self.run, self.h5, self.vtk_dir = run, h5, vtk_dir
+        platens = run.platens
+        self.width0, self.height0, self.area0 = platens.width, platens.height, platens.area
+        self.pending = sorted(run.config.biaxial.snapshot_strains)
+        self.max_area_change = 0.0
+        self.inertial = []
+        self.last: dict[str, float] = {}
+        self.bar = tqdm(total=strain_final, desc="axial strain", unit="", file=sys.stderr,
+                        bar_format="{desc}: {n:.4f}/{total:.3f} |{bar}| {elapsed}<{remaining} "
+                                   "{postfix}")
+
+    def strain(self) -> dict[str, float]:
+        p = self.run.platens
+        return strains(p.width, p.height, self.width0, self.height0)
+
+    def sample(self, extra: dict[str, float] | None = None) -> dict[str, float]:
+        run, platens = self.run, self.run.platens
+        row, particles, sigma_p = run.measure()
+        eps = self.strain()
+        s = run.config.specimen
+        shear_rate = abs((platens.platens["top"].speed + platens.platens["bottom"].speed)
+                         / platens.height
+                         - (platens.platens["left"].speed + platens.platens["right"].speed)
+                         / platens.width)
+        inertial = inertial_number(shear_rate, 0.5 * (s.min_diameter + s.max_diameter),
+                                   s.density, row["p"])
+        area_change = platens.area / self.area0 - 1.0
+        self.max_area_change = max(self.max_area_change, abs(area_change))
+        if shear_rate > 0:
+            self.inertial.append(inertial)
+        row.update(time=platens.time, step=platens.steps, axial_strain=eps["axial"],
+                   lateral_strain=eps["lateral"], volumetric_strain=eps["volumetric"],
+                   width=platens.width, height=platens.height, area=platens.area,
+                   area_change_rel=area_change, inertial_number=inertial,
+                   porosity=area_porosity(particles["radii"], platens.area),
+                   **platens.record(), **(extra or {}))
+        self.h5.append(row)
+        while self.pending and eps["axial"] >= self.pending[0] - 1e-12:
+            self.pending.pop(0)
+            self.h5.write_snapshot({**particles, "stress": sigma_p}, eps["axial"], platens.time)
+            write_particles_vtk(self.vtk_dir / f"snapshot_{eps['axial']:.4f}.vtk",
+                                {**particles, "stress": sigma_p})
+        self.bar.n = min(eps["axial"], self.bar.total)
+        self.bar.set_postfix_str(f"q/p' {row['ratio']:.3f} p' {row['p']:.3g} Pa "
+                                 f"I {inertial:.1e}")
+        self.last = row
+        return row
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def run_biaxial(config: Config, mode: str) -> dict:
+    """Shear the prepared specimen of ``config`` in ``mode`` (``cv`` or ``drained``) to
+    ``[biaxial] axial_strain_final``; write ``biaxial_<mode>.h5``, VTK snapshots and figures
+    into ``[run] output_dir`` and return the summary."""
+    if mode not in MODES:
+        raise ValueError(f"mode {mode!r}: choose one of {MODES} (coupled is demlbm's own mode)")
+    wall_start = time.perf_counter()
+    b, s = config.biaxial, config.specimen
+    packing, restart, specimen_attrs = load_specimen(config)
+    out = config.run.path
+    run = open_dem_run(config, out / f"biaxial_{mode}.log", packing, restart=restart)
+    run.set_damping(True)
+    run.platens.set_stress(NAMES, s.confining_stress)
+    start = equilibrate(run, "start equilibrium")
+    run.set_damping(False)
+    velocity = b.platen_velocity or platen_velocity_for(
+        b.inertial_number, 0.5 * (s.min_diameter + s.max_diameter), s.density, start["p"],
+        run.platens.height)
+    run.platens.set_velocity(("bottom", "top"), velocity)
+    if mode == "cv":
+        run.platens.set_constant_area()
+    strain_per_step = 2.0 * velocity * config.timestep / run.platens.height
+    sample_steps = max(b.control_steps,
+                       b.control_steps * round(b.sample_strain / strain_per_step / b.control_steps))
+    h5_path = out / f"biaxial_{mode}.h5"
+    with ResultFile(h5_path, "biaxial", config, mode=mode) as h5:
+        h5.set_attrs(platen_velocity=velocity, timestep=config.timestep,
+                     confining_stress=s.confining_stress, thickness=s.thickness,
+                     specimen_porosity=float(specimen_attrs["porosity"]))
+        recorder = Recorder(run, h5, out / f"vtk_{mode}", b.axial_strain_final)
+        first = recorder.sample()
+        while recorder.strain()["axial"] < b.axial_strain_final:
+            for _ in range(sample_steps // b.control_steps):
+                run.platens.advance(b.control_steps)
+            recorder.sample()
+        recorder.close()
+        last = recorder.last
+        h5.write_walls(NAMES, run.platens.walls)
+        summary = {
+            "mode": mode, "particles": s.n_particles,
+            "porosity": float(specimen_attrs["porosity"]), "porosity_final": last["porosity"],
+            "axial_strain": last["axial_strain"], "volumetric_strain": last["volumetric_strain"],
+            "area_change_rel": recorder.max_area_change,
+            "p_initial": first["p"], "q_initial": first["q"],
+            "p_final": last["p"], "q_final": last["q"], "ratio_final": last["ratio"],
+            "stress_agreement_rel": start["stress_agreement_rel"],
+            "stress_agreement_rel_final": last["stress_agreement_rel"],
+            "inertial_number": float(np.mean(recorder.inertial)) if recorder.inertial else 0.0,
+            "inertial_number_max": float(np.max(recorder.inertial)) if recorder.inertial else 0.0,
+            "platen_velocity": velocity, "timestep": config.timestep,
+            "steps": run.platens.steps, "liggghts_s": run.platens.liggghts_seconds,
+            "output": str(h5_path),
+        }
+        run.close()
+        summary["wall_clock_s"] = time.perf_counter() - wall_start
+        h5.write_summary(summary)
+    summary["figures"] = [str(p) for p in plot_result(h5_path)]
+    return summary

@@ -1,0 +1,175 @@
+"""The B-value test of the saturated specimen (paper Section 4.1, Fig. 3b, Fig. 4, Table 2).
+
+All four platens are stress-controlled; once the fluid is in, the total stress on every
+platen is raised by ``d sigma = [coupling] bvalue_stress_increment_rel x sigma_c``. The
+platens move under particle plus fluid force, the fluid between them is compressed, and
+the mean fluid stress on the platens (fluid normal force over platen area, averaged over
+the four) rises by ``du``: ``B = du / d sigma``.
+
+Steady-state criterion: every ``window`` (``STEADY_CROSSINGS`` acoustic crossing times of
+the specimen) the mean of the wall fluid stress over the window is compared with the
+previous window's; the response is steady when the two means differ by less than
+``STEADY_TOL`` x d sigma and the standard deviation within the window is below
+``STEADY_TOL`` x d sigma as well. The test stops there, or at ``[coupling]
+bvalue_max_time`` (then ``steady`` is false).
+
+The theory (Skempton 1954, :mod:`coupler.skempton`) uses the drained C_s that
+``demlbm prepare`` measured on the same specimen with the same relative increment, and
+two fluid fractions: the specimen's 2D porosity (the paper's) and the fraction of the
+lattice volume whose fluid the test really compressed (measured from the density change
+of every cell between the platens).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+from tqdm import tqdm
+
+from coupler.config import Config
+from coupler.coupled_run import CoupledRun, open_coupled_run
+from coupler.fluid import fluid_units
+from coupler.platens import NAMES
+from coupler.prepare import load_specimen
+from coupler.skempton import lattice_fluid_fraction, skempton_b, slab_porosity
+
+STEADY_CROSSINGS = 4.0
+"""Window of the steady-state test, in acoustic crossing times (width / c_s)."""
+STEADY_TOL = 0.01
+"""Relative (to d sigma) change of the window mean, and window standard deviation, of the
+wall fluid stress below which the response is steady."""
+RESULT_FILE = "bvalue.h5"
+
+
+def wall_fluid_stress(run: CoupledRun) -> float:
+    """Mean fluid normal stress on the four platens, Pa (force / (contact length x L_z))."""
+    platens = run.platens
+    stresses = [platens.platens[n].external_force
+                / (platens.contact_length(n) * platens.thickness) for n in NAMES]
+    return float(np.mean(stresses))
+
+
+def inside_platens(run: CoupledRun) -> tuple[slice, slice, slice]:
+    """Index slices (z, y, x) of the lattice cells whose centres lie between the platens."""
+    solver = run.solver
+    x0, x1, y0, y1 = run.platens.walls
+    dx = run.units.dx
+    ox, oy = solver.origin[0], solver.origin[1]
+    i0, i1 = int(np.ceil((x0 - ox) / dx - 0.5)), int(np.floor((x1 - ox) / dx - 0.5))
+    j0, j1 = int(np.ceil((y0 - oy) / dx - 0.5)), int(np.floor((y1 - oy) / dx - 0.5))
+    return slice(None), slice(j0, j1 + 1), slice(i0, i1 + 1)
+
+
+def run_bvalue(config: Config, beta: float, h5: h5py.File) -> dict:
+    """One B-value test at fluid compressibility ``beta`` (1/Pa); its time series go to
+    ``h5[f"beta_{beta:.3g}"]``. Returns the row of Table 2 plus diagnostics."""
+    _, _, attrs = load_specimen(config)
+    sigma_c = float(attrs["confining_stress"])
+    c_s = float(attrs["compressibility_drained"])
+    d_sigma = config.coupling.bvalue_stress_increment_rel * sigma_c
+    label = f"beta_{beta:.3g}"
+    run, _ = open_coupled_run(config, config.run.path / f"bvalue_{beta:.3g}.log",
+                              compressibility=beta)
+    platens = run.platens
+    u0 = run.initial_pore_pressure
+    platens.set_stress(NAMES, sigma_c + u0)
+    run.step()
+    sl = inside_platens(run)
+    rho_before = run.solver.density_lu()[sl]
+    solid = run.solver.solid_fraction()[sl]
+    area0 = platens.area
+    start_stress = wall_fluid_stress(run)
+    platens.set_stress(NAMES, sigma_c + u0 + d_sigma)
+
+    crossing = platens.width / run.units.cs
+    window = max(int(STEADY_CROSSINGS * crossing / run.units.dt), 10)
+    max_steps = int(config.coupling.bvalue_max_time / run.units.dt)
+    times, stresses, pores = [], [], []
+    previous_mean, steady = None, False
+    with tqdm(total=max_steps, desc=f"B-value beta={beta:.3g}", file=sys.stderr,
+              leave=False) as bar:
+        while run.solver.step_count < max_steps:
+            chunk = []
+            for _ in range(window):
+                run.step()
+                value = wall_fluid_stress(run)
+                chunk.append(value)
+                times.append(platens.time)
+                stresses.append(value)
+            pores.append(run.solver.mean_pressure_si())
+            bar.update(window)
+            mean, spread = float(np.mean(chunk)), float(np.std(chunk))
+            bar.set_postfix_str(f"B so far {(mean - start_stress) / d_sigma:.3f}")
+            if previous_mean is not None and abs(mean - previous_mean) < STEADY_TOL * d_sigma \
+                    and spread < STEADY_TOL * d_sigma:
+                steady = True
+                break
+            previous_mean = mean
+    b_measured = (mean - start_stress) / d_sigma
+    rho_after = run.solver.density_lu()[sl]
+    n_lattice = lattice_fluid_fraction(rho_before, rho_after, solid)
+    porosity_2d = float(attrs["porosity"])
+    radii = load_specimen(config)[0].radii
+    porosity_3d = slab_porosity(radii, area0, platens.thickness)
+    row = {
+        "beta": beta, "B": b_measured,
+        "B_theory_2d": skempton_b(porosity_2d, beta, c_s),
+        "B_theory_3d": skempton_b(porosity_3d, beta, c_s),
+        "B_theory_lattice": skempton_b(min(max(n_lattice, 1e-9), 1.0), beta, c_s),
+        "steady": steady, "porosity_2d": porosity_2d, "porosity_3d": porosity_3d,
+        "fluid_fraction_lattice": n_lattice, "C_s": c_s, "stress_increment": d_sigma,
+        "volumetric_strain": 1.0 - platens.area / area0,
+        "pore_pressure_increment": float(pores[-1] - pores[0]) if pores else float("nan"),
+        "fluid_mass_change_rel": run.fluid_row()["fluid_mass_change_rel"],
+        "lbm_steps": run.solver.step_count, "tau": run.units.tau,
+    }
+    g = h5.create_group(label)
+    g.create_dataset("time", data=np.array(times))
+    g.create_dataset("wall_fluid_stress", data=np.array(stresses))
+    g.attrs.update({k: v for k, v in row.items()})
+    h5.flush()
+    run.close()
+    return row
+
+
+def run_bvalue_sweep(config: Config, compressibilities=None) -> dict:
+    """The B-value test at every compressibility (default ``[coupling]
+    bvalue_compressibilities``): Table 2, Figure 4, and the JSON summary."""
+    from coupler.plots import plot_bvalue
+
+    start = time.perf_counter()
+    betas = list(compressibilities or config.coupling.bvalue_compressibilities)
+    for beta in betas:
+        fluid_units(config, beta)  # every beta is checked before anything runs
+    out = config.run.path / RESULT_FILE
+    with h5py.File(out, "w") as h5:
+        h5.attrs["kind"] = "bvalue"
+        results = [run_bvalue(config, beta, h5) for beta in betas]
+        h5.attrs["results"] = json.dumps(results)
+    print(format_table(results))
+    figures = plot_bvalue(out)
+    return {"mode": "bvalue", "C_s": results[0]["C_s"], "results": results,
+            "output": str(out), "figures": [str(f) for f in figures],
+            "wall_clock_s": time.perf_counter() - start}
+
+
+def format_table(results: list[dict]) -> str:
+    """Table 2 of the paper, with the two theories side by side."""
+    lines = [f"{'beta (1/Pa)':>12} {'B measured':>11} {'B theory 2D':>12} "
+             f"{'B theory lattice':>17} {'n_lattice':>10} {'steady':>7}"]
+    for r in results:
+        lines.append(f"{r['beta']:>12.3e} {r['B']:>11.3f} {r['B_theory_2d']:>12.3f} "
+                     f"{r['B_theory_lattice']:>17.3f} {r['fluid_fraction_lattice']:>10.3f} "
+                     f"{str(r['steady']):>7}")
+    return "\n".join(lines)
+
+
+def bvalue_results(path: Path) -> list[dict]:
+    """The Table 2 rows stored in a B-value result file."""
+    with h5py.File(path, "r") as h5:
+        return json.loads(h5.attrs["results"])

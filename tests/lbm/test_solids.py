@@ -1,0 +1,66 @@
+"""Sphere mapping: exact inside/outside cells, volume, smoothness, slots."""
+
+import numpy as np
+import pytest
+
+from lbm.solids import cell_fraction, cube_fraction_below_plane, map_spheres
+
+
+def _map(centres, radii, shape=(24, 24, 24), periodic=(True, True, True)):
+    nz, ny, nx = shape
+    eps = np.zeros((2, nz, ny, nx), np.float32)
+    ids = np.zeros((2, nz, ny, nx), np.int32)
+    map_spheres(np.asarray(centres, float), np.asarray(radii, float), np.array(periodic),
+                eps, ids)
+    return eps, ids
+
+
+def test_cube_plane_fraction_is_exact_for_axis_and_diagonal_planes():
+    assert cube_fraction_below_plane(1.0, 0.0, 0.0, 0.0) == pytest.approx(0.5, abs=1e-6)
+    assert cube_fraction_below_plane(1.0, 0.0, 0.0, 0.25) == pytest.approx(0.75, abs=1e-6)
+    n = 1 / np.sqrt(3.0)
+    # plane through the cube centre normal to the diagonal halves the cube
+    assert cube_fraction_below_plane(n, n, n, 0.0) == pytest.approx(0.5, abs=1e-12)
+    assert cube_fraction_below_plane(n, n, n, 0.9) == 1.0
+    assert cube_fraction_below_plane(n, n, n, -0.9) == 0.0
+
+
+def test_cells_fully_inside_or_outside_are_exactly_one_or_zero():
+    assert cell_fraction(0.3, 0.2, 0.1, 3.0) == 1.0
+    assert cell_fraction(4.0, 0.0, 0.0, 3.0) == 0.0
+
+
+@pytest.mark.parametrize("radius", [3.0, 6.0])
+def test_mapped_volume_within_1_percent_of_sphere_at_6_and_12_cells_per_diameter(radius):
+    # requirement: 1% at 6 cells per diameter; measured max ~0.1% (R=3) over 10 offsets
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        eps, _ = _map([12.0 + rng.random(3)], [radius])
+        vol = eps.astype(np.float64).sum()
+        assert abs(vol / (4 / 3 * np.pi * radius**3) - 1) < 0.01
+
+
+def test_mapped_volume_is_smooth_in_position():
+    # moving by 0.1 cell must change the volume by < 0.1% (measured ~0.04% at R = 3)
+    vols = []
+    for s in np.arange(0.0, 1.01, 0.1):
+        eps, _ = _map([[11.0 + s, 11.3, 11.7]], [3.0])
+        vols.append(eps.astype(np.float64).sum())
+    assert np.abs(np.diff(vols)).max() / vols[0] < 1e-3
+
+
+def test_overlapping_spheres_fill_two_slots_and_renormalise():
+    eps, ids = _map([[10.0, 12.0, 12.0], [13.0, 12.0, 12.0]], [3.0, 3.0])
+    total = eps.astype(np.float64).sum(axis=0)
+    assert total.max() <= 1.0 + 1e-6
+    both = (eps[0] > 0) & (eps[1] > 0)
+    assert both.any()
+    assert set(np.unique(ids[0][eps[0] > 0])) == {0, 1}
+
+
+def test_sphere_wraps_across_periodic_boundary_and_is_clipped_otherwise():
+    vol = 4 / 3 * np.pi * 27
+    eps, _ = _map([[0.2, 12.0, 23.9]], [3.0])
+    assert abs(eps.astype(np.float64).sum() / vol - 1) < 0.01
+    eps, _ = _map([[-0.5, 12.0, 12.0]], [3.0], periodic=(False, True, True))
+    assert 0.3 < eps.astype(np.float64).sum() / vol < 0.7

@@ -1,0 +1,90 @@
+"""FluidSolver interface: shapes, SI conversions, checkpoint, instability reports."""
+
+import numpy as np
+import pytest
+
+from lbm.diagnostics import LatticeInstability
+from lbm.solver import FluidSolver, PlatenState
+from lbm.units import UnitConverter
+
+UNITS = UnitConverter.from_tau(dx=0.123e-6, nu=1.12e-6, rho=1000.0, tau=1.0)
+DX = UNITS.dx
+
+
+def _solver(precision="fp64"):
+    s = FluidSolver((14, 12, 6), UNITS, origin=(1e-6, -2e-6, 0.0), precision=precision)
+    s.set_platens(PlatenState(position=np.array([1e-6 + 1.4 * DX, 1e-6 + 12.3 * DX,
+                                                 -2e-6 + 1.2 * DX, -2e-6 + 10.6 * DX]),
+                              velocity=UNITS.velocity_to_si(np.array([1e-3, -1e-3, 0, 5e-4]))))
+    pos = np.array([[1e-6 + 7 * DX, -2e-6 + 6 * DX, 3 * DX]])
+    s.set_particles(pos, UNITS.velocity_to_si(np.array([[0.01, 0.0, 0.0]])),
+                    UNITS.angular_velocity_to_si(np.array([[0.0, 0.0, 0.002]])),
+                    np.array([2.5 * DX]))
+    return s
+
+
+def test_solver_outputs_have_documented_shapes_and_si_units():
+    s = _solver()
+    s.step(3)
+    assert s.step_count == 3
+    assert s.particle_forces_si().shape == (1, 3)
+    assert s.particle_torques_si().shape == (1, 3)
+    assert s.platen_forces_si().shape == (4, 3)
+    assert s.density_lu().shape == (6, 12, 14)
+    assert s.velocity_si().shape == (6, 12, 14, 3)
+    assert s.pressure_si().shape == (6, 12, 14)
+    assert isinstance(s.fluid_mass_lu(), float) and isinstance(s.mean_pressure_si(), float)
+    # a sphere moving in +x through fluid at rest is pushed back
+    assert s.particle_forces_si()[0, 0] < 0.0
+    assert set(s.time_split) == {"kernel", "mapping", "forces"}
+
+
+@pytest.mark.parametrize("precision", ["fp64", "fp32"])
+def test_checkpoint_restart_continues_bit_identically(precision):
+    a = _solver(precision)
+    a.step(4)
+    saved = a.state()
+    a.step(5)
+    b = _solver(precision)
+    b.load_state(saved)
+    b.step(5)
+    np.testing.assert_array_equal(a.state()["f"], b.state()["f"])
+    np.testing.assert_array_equal(a.particle_forces_si(), b.particle_forces_si())
+    np.testing.assert_array_equal(a.platen_forces_si(), b.platen_forces_si())
+    assert a.step_count == b.step_count == 9
+
+
+def test_instability_names_step_cell_cause_and_fix():
+    s = FluidSolver((8, 8, 4), UNITS, walls=False)
+    s.set_equilibrium(1.0, np.zeros((4, 8, 8, 3)))
+    s._f[3, 2, 5, 6] = np.nan                      # corrupt one population
+    with pytest.raises(LatticeInstability, match=r"step 1: NaN.*cell \(z, y, x\)=.*reduce"):
+        s.step(1)
+
+
+def test_mach_limit_is_enforced():
+    s = FluidSolver((8, 8, 4), UNITS, walls=False, mach_limit=0.1)
+    s.set_equilibrium(1.0, np.broadcast_to(UNITS.velocity_to_si(np.array([0.1, 0, 0])),
+                                           (4, 8, 8, 3)))
+    with pytest.raises(LatticeInstability, match="Mach number"):
+        s.step(1)
+
+
+def test_invalid_configuration_is_rejected_with_the_fix():
+    with pytest.raises(ValueError, match="precision"):
+        FluidSolver((8, 8, 4), UNITS, precision="fp16")
+    with pytest.raises(ValueError, match="x-min < x-max"):
+        PlatenState(position=np.array([2.0, 1.0, 0.0, 1.0]), velocity=np.zeros(4))
+    with pytest.raises(ValueError, match="position"):
+        PlatenState(position=np.zeros(3), velocity=np.zeros(4))
+
+
+def test_fully_periodic_solver_conserves_total_mass_with_moving_sphere():
+    s = FluidSolver((12, 12, 12), UNITS, walls=False)
+    m0 = s.fluid_mass_lu()
+    pos = np.full((1, 3), 6 * DX)
+    for k in range(10):
+        s.set_particles(pos + k * 0.05 * DX, UNITS.velocity_to_si(np.array([[0.05, 0, 0]])),
+                        np.zeros((1, 3)), np.array([3 * DX]))
+        s.step(1)
+    assert abs(s.fluid_mass_lu() / m0 - 1) < 1e-13

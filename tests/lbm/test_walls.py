@@ -1,0 +1,74 @@
+"""Platens: channel flows, undrained compression, node covering, corners, wall force."""
+
+import numpy as np
+import pytest
+
+from lbm.solver import FluidSolver, PlatenState
+from lbm.units import UnitConverter
+from lbm.validation import run_compression, run_couette, run_poiseuille
+from lbm.walls import fluid_rectangle
+
+UNITS = UnitConverter.from_tau(dx=0.123e-6, nu=1.12e-6, rho=1000.0, tau=1.0)
+
+
+def test_poiseuille_profile_is_second_order_with_halfway_bounce_back():
+    # He et al. 1997: halfway bounce-back is second order; tau 0.8 is not the magic value
+    r = run_poiseuille(reduced=True)
+    assert r.details["l2_error_32"] < 0.01
+    assert 1.8 <= r.measured <= 2.2
+
+
+def test_couette_profile_is_linear_with_moving_wall():
+    # moving-wall bounce-back is exact for the linear profile: only the transient remains,
+    # decayed to exp(-20) ~ 2e-9; 1e-6 leaves room for round-off
+    r = run_couette(reduced=True)
+    assert r.measured < 1e-6
+
+
+def test_compression_conserves_mass_and_raises_pressure_by_volume_over_beta():
+    r = run_compression(reduced=True)
+    assert r.details["mass_rel_change"] < 1e-6
+    assert r.details["mass_rel_change_rho_mean_times_volume"] < 1e-6
+    assert r.rel_error < 0.02
+    # the force on a platen over its area is the same pore pressure (2%)
+    assert abs(r.details["xmin_wall_pressure_pa"] / r.measured - 1) < 0.02
+
+
+def test_platens_crossing_cells_keep_the_fluid_mass():
+    # 8% compression moves each platen across cell centres: covered cells are removed
+    # and their mass booked, so the booked mass is conserved to round-off (1e-12); the
+    # mean density follows V0/V within 0.5% of the rise (acoustic waves not averaged)
+    solver = FluidSolver((20, 18, 3), UNITS, walls=True)
+    dx = UNITS.dx
+    solver.set_platens(PlatenState(position=np.array([1.3, 18.6, 1.45, 16.8]) * dx,
+                                   velocity=np.zeros(4)))
+    m0 = solver.fluid_mass_lu()
+    v0 = solver.pore_volume_si()
+    rect0 = solver.fluid_cells()
+    v = UNITS.velocity_to_si(2e-3) * np.array([1.0, -1.0, 1.0, -1.0])
+    solver.set_platens(PlatenState(position=solver.platen_positions_si(), velocity=v))
+    solver.step(200)
+    assert solver.fluid_cells() != rect0
+    solver.set_platens(PlatenState(position=solver.platen_positions_si(), velocity=np.zeros(4)))
+    solver.step(300)
+    assert abs(solver.fluid_mass_lu() / m0 - 1) < 1e-12
+    rise = solver.density_lu()[solver.fluid_cells()].mean() - 1
+    assert rise == pytest.approx(v0 / solver.pore_volume_si() - 1, rel=5e-3)
+
+
+def test_corner_cells_see_both_platens():
+    # x-min and y-min moving in: the corner cell receives the mass of both platens,
+    # so the mass books stay exact and the flow stays symmetric about the diagonal
+    n = 16
+    solver = FluidSolver((n, n, 3), UNITS, walls=True)
+    dx = UNITS.dx
+    solver.set_platens(PlatenState(position=np.array([1.2, n - 1.2, 1.2, n - 1.2]) * dx,
+                                   velocity=UNITS.velocity_to_si(1e-3) * np.array([1, 0, 1, 0])))
+    solver.step(50)
+    rho = solver.density_lu()[1]
+    np.testing.assert_allclose(rho, rho.T, rtol=0, atol=1e-13)
+
+
+def test_fluid_rectangle_rejects_platens_at_the_box_edge():
+    with pytest.raises(ValueError, match="platens"):
+        fluid_rectangle([-0.3, 10.0, 2.0, 8.0], (12, 12, 3))
