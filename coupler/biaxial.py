@@ -145,7 +145,7 @@ def run_biaxial(config: Config, mode: str) -> dict:
             "inertial_number_max": float(np.max(recorder.inertial)) if recorder.inertial else 0.0,
             "platen_velocity": velocity, "timestep": config.timestep,
             "steps": run.platens.steps, "liggghts_s": run.platens.liggghts_seconds,
-            "output": str(h5_path),
+            "output": str(h5_path.resolve()),
         }
         run.close()
         summary["wall_clock_s"] = time.perf_counter() - wall_start

@@ -65,9 +65,10 @@ def inside_platens(run: CoupledRun) -> tuple[slice, slice, slice]:
     return slice(None), slice(j0, j1 + 1), slice(i0, i1 + 1)
 
 
-def run_bvalue(config: Config, beta: float, h5: h5py.File) -> dict:
-    """One B-value test at fluid compressibility ``beta`` (1/Pa); its time series go to
-    ``h5[f"beta_{beta:.3g}"]``. Returns the row of Table 2 plus diagnostics."""
+def run_bvalue(config: Config, beta: float, out: Path) -> dict:
+    """One B-value test at fluid compressibility ``beta`` (1/Pa); its time series go to the
+    group ``beta_<beta>`` of the HDF5 file ``out``. Returns the row of Table 2 plus
+    diagnostics."""
     _, _, attrs = load_specimen(config)
     sigma_c = float(attrs["confining_stress"])
     c_s = float(attrs["compressibility_drained"])
@@ -128,11 +129,13 @@ def run_bvalue(config: Config, beta: float, h5: h5py.File) -> dict:
         "fluid_mass_change_rel": run.fluid_row()["fluid_mass_change_rel"],
         "lbm_steps": run.solver.step_count, "tau": run.units.tau,
     }
-    g = h5.create_group(label)
-    g.create_dataset("time", data=np.array(times))
-    g.create_dataset("wall_fluid_stress", data=np.array(stresses))
-    g.attrs.update({k: v for k, v in row.items()})
-    h5.flush()
+    with h5py.File(out, "a") as h5:
+        if label in h5:
+            del h5[label]
+        g = h5.create_group(label)
+        g.create_dataset("time", data=np.array(times))
+        g.create_dataset("wall_fluid_stress", data=np.array(stresses))
+        g.attrs.update(row)
     run.close()
     return row
 
@@ -149,9 +152,12 @@ def run_bvalue_sweep(config: Config, compressibilities=None) -> dict:
     out = config.run.path / RESULT_FILE
     with h5py.File(out, "w") as h5:
         h5.attrs["kind"] = "bvalue"
-        results = [run_bvalue(config, beta, h5) for beta in betas]
-        h5.attrs["results"] = json.dumps(results)
-    print(format_table(results))
+    results = []
+    for beta in betas:
+        results.append(run_bvalue(config, beta, out))
+        with h5py.File(out, "a") as h5:  # the table so far survives a killed sweep
+            h5.attrs["results"] = json.dumps(results)
+    print(format_table(results), file=sys.stderr)
     figures = plot_bvalue(out)
     return {"mode": "bvalue", "C_s": results[0]["C_s"], "results": results,
             "output": str(out), "figures": [str(f) for f in figures],

@@ -215,8 +215,22 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run one subcommand. Errors the user can fix (configuration, a missing prepared
+    specimen, an unstable run) end with their message and a non-zero status; the run's
+    files written so far stay in its output directory."""
+    from coupler.config import ConfigError
+    from coupler.coupling import CoupledInstability
+    from lbm.errors import LatticeInstability
+
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except (ConfigError, FileNotFoundError) as err:
+        print(f"demlbm {args.command}: {err}", file=sys.stderr)
+        return 2
+    except (LatticeInstability, CoupledInstability) as err:
+        print(f"demlbm {args.command}: run stopped, unstable: {err}", file=sys.stderr)
+        return 3
 
 
 if __name__ == "__main__":

@@ -26,11 +26,12 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
-import tomllib
 import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import tomllib
 
 from coupler import materials
 from coupler.materials import ContactMaterial
@@ -95,12 +96,15 @@ class SpecimenConfig:
     density: float = 2650.0
     """Grain density rho_s, kg/m^3 (not in Table 1: quartz)."""
     thickness_factor: float = 1.1
-    """Slab thickness in z as a multiple of ``max_diameter`` (centres lie in its mid-plane)."""
-    confining_stress: float = 100.0
-    """Isotropic consolidation stress sigma_c, Pa (gives mean overlap/diameter ~1e-2)."""
+    """Slab thickness in z as a multiple of ``max_diameter`` (centres lie in its mid-plane);
+    rounded up so that the slab is a whole number of lattice cells ``[fluid] dx`` thick."""
+    confining_stress: float = 50.0
+    """Isotropic consolidation stress sigma_c, Pa.  With Table 1's K^n the mean overlap of
+    loaded contacts is ~ sigma_c L_z / K^n of the diameter: 7e-3 at 50 Pa (1.5e-2 at 100 Pa,
+    measured), inside the usual 1e-3..1e-2 of rigid-grain DEM."""
     target_porosity: float = 0.15
     """Table 1's 2D porosity; reported next to the achieved value."""
-    placement_gap: float = 0.15
+    placement_gap: float = 0.05
     """Loose grid spacing is ``max_diameter * (1 + placement_gap)``; the gap holds the jitter."""
     consolidation_friction: float = 0.0
     """Inter-particle friction during consolidation (0 gives the densest packing)."""
@@ -236,9 +240,10 @@ class BiaxialConfig:
     """Axial-strain interval between time-series samples."""
     control_steps: int = 50
     """DEM steps between platen-control updates."""
-    servo_gain: float = 0.2
-    """Dimensionless gain of the stress-controlled platens (fraction of the force error
-    removed per control interval for the stiffness estimate of ``platens.py``)."""
+    servo_gain: float = 0.6
+    """Dimensionless gain of the stress-controlled platens (also in preparation): about the
+    fraction of the force error removed per stress-wave crossing of the specimen (see
+    ``coupler.platens``); 0.2-1.0 were stable, 0.6 is the default."""
 
     def __post_init__(self):
         s = "biaxial"
@@ -284,15 +289,17 @@ class FluidConfig:
     """rho_f, kg/m^3."""
     dx: float = 0.123e-6
     """Grid spacing, m."""
-    tau: float | None = 1.0
+    tau: float | None = None
     """BGK relaxation time (lattice units)."""
     compressibility: float | None = None
     """Fluid compressibility beta = 3 dt^2 / (rho dx^2), 1/Pa."""
 
     def __post_init__(self):
         _positive("fluid", self, "viscosity", "density", "dx", "compressibility")
-        if (self.tau is None) == (self.compressibility is None):
-            _fail("fluid", "tau", self.tau, "give exactly one of tau and compressibility")
+        if self.tau is None and self.compressibility is None:
+            object.__setattr__(self, "tau", 1.0)
+        if self.tau is not None and self.compressibility is not None:
+            _fail("fluid", "tau", self.tau, "give only one of tau and compressibility")
         if self.tau is not None and self.tau <= 0.5:
             _fail("fluid", "tau", self.tau, "must exceed 0.5 (positive viscosity)")
 
@@ -309,6 +316,14 @@ class CouplingConfig:
     """Largest allowed lattice Mach number of any solid velocity."""
     checkpoint_interval: int = 10000
     """Lattice steps between checkpoints."""
+    initial_pore_pressure: float = 0.0
+    """Pressure the fluid is introduced at, Pa, relative to the lattice reference density;
+    stress-controlled platens carry it on top of the effective confining stress."""
+    bvalue_max_time: float = 2e-4
+    """Simulated-time cap of one B-value test, s (the test stops earlier when steady)."""
+    control_steps: int = 20
+    """DEM steps between two platen-control updates in coupled runs (LIGGGHTS re-initialises
+    when a platen velocity changes, so updating every LBM step would be costly)."""
 
     def __post_init__(self):
         s = "coupling"
@@ -322,7 +337,9 @@ class CouplingConfig:
                     list(self.bvalue_compressibilities),
                     "every compressibility must be positive",
                 )
-        _positive(s, self, "bvalue_stress_increment_rel", "mach_limit")
+        _positive(s, self, "bvalue_stress_increment_rel", "mach_limit", "bvalue_max_time")
+        if self.control_steps < 1:
+            _fail(s, "control_steps", self.control_steps, "must be a positive integer")
         if self.checkpoint_interval < 1:
             _fail(s, "checkpoint_interval", self.checkpoint_interval, "must be positive")
 
@@ -342,6 +359,12 @@ class Config:
     """Path of the TOML file this came from (empty when built in code)."""
 
     def __post_init__(self):
+        # The slab must be a whole number of lattice cells thick, since the lattice is
+        # periodic in z with the specimen: thickness_factor is rounded up to that.
+        s, dx = self.specimen, self.fluid.dx
+        cells = math.ceil(s.thickness_factor * s.max_diameter / dx * (1.0 - 1e-9))
+        object.__setattr__(self, "specimen", dataclasses.replace(
+            s, thickness_factor=cells * dx / s.max_diameter))
         if self.material.friction < self.specimen.consolidation_friction:
             _fail(
                 "specimen",

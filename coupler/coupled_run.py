@@ -31,6 +31,7 @@ from coupler.fluid import (
     lattice_box,
     make_solver,
     platen_state,
+    servo_stiffness_factor,
 )
 from coupler.platens import NAMES
 from coupler.prepare import DemRun, load_specimen, open_dem_run
@@ -55,20 +56,27 @@ class CoupledRun:
     lattice_origin: tuple
     mass0: float = 0.0
     """Fluid mass inside the platens at the start of the run (lattice units)."""
+    control_every: int = 1
+    """LBM steps between two platen-control updates."""
 
     @property
     def platens(self):
         return self.dem.platens
 
     def step(self) -> None:
-        """One LBM step with its DEM substeps; the platens see particle + fluid force."""
+        """One LBM step with its DEM substeps; the platens see particle + fluid force.
+
+        Platen speeds are re-chosen every ``control_every`` LBM steps (about ``[coupling]
+        control_steps`` DEM steps) and held in between.
+        """
         platens = self.dem.platens
+        control = self.solver.step_count % self.control_every == 0
 
         def fluid_on_platens():
             platens.set_external_forces(fluid_normal_forces(self.solver, platens))
 
         self.stepper.step(platen_state(platens), control=fluid_on_platens,
-                          advance=platens.advance)
+                          advance=lambda n: platens.advance(n, control=control))
 
     def fluid_row(self) -> dict[str, float]:
         """Time-series columns of the fluid: mean pore pressure (Pa), fluid mass inside the
@@ -115,8 +123,9 @@ def open_coupled_run(config: Config, log_path: Path, *, compressibility: float |
     dem = open_dem_run(config, log_path, packing, restart=restart)
     dem.lmp.timestep = plan.dem_dt
     dem.lmp.enable_hydrodynamics()
-    dem.lmp.setup()
-    dem.platens.read()
+    # LIGGGHTS reports platen forces only after a step: one DEM step with the platens at
+    # rest, so the first control sees the particles' real force (not zero).
+    dem.platens.advance(1, control=False)
     solver = make_solver(config, units, shape, origin)
     u0 = config.coupling.initial_pore_pressure
     if lattice_state is None:
@@ -130,6 +139,8 @@ def open_coupled_run(config: Config, log_path: Path, *, compressibility: float |
                      stepper=CoupledStepper(dem.lmp, solver, plan), initial_pore_pressure=u0,
                      lattice_shape=shape, lattice_origin=origin)
     run.mass0 = progress.get("fluid_mass0_lu", solver.fluid_mass_lu())
+    run.control_every = max(1, round(config.coupling.control_steps / plan.substeps))
+    dem.platens.stiffness_factor = servo_stiffness_factor(config, units, dem.platens)
     return run, progress
 
 

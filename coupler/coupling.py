@@ -26,6 +26,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+class CoupledInstability(RuntimeError):
+    """The DEM side of a coupled run became unphysical; the message names step and fix."""
+
+
 STEP_PARTS = ("state_out", "mapping", "lattice", "forces_in", "liggghts", "control")
 
 
@@ -61,7 +65,11 @@ class TimeStepPlan:
 
 @dataclass
 class StepTimer:
-    """Wall-clock seconds per part of the coupled step (``STEP_PARTS``)."""
+    """Wall-clock seconds per part of the coupled step (``STEP_PARTS``).
+
+    ``total`` is kept by the experiment's loop around everything one LBM step costs
+    (sampling and output included), so ``rest`` is the Python glue outside the parts.
+    """
 
     seconds: dict = field(default_factory=lambda: {k: 0.0 for k in STEP_PARTS})
     steps: int = 0
@@ -145,4 +153,3 @@ class CoupledStepper:
         sec["control"] += t5 - t4
         sec["liggghts"] += t6 - t5
         self.timer.steps += 1
-        self.timer.total += t6 - t0

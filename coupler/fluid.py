@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import math
 import sys
-import warnings
 
 import numpy as np
 
@@ -27,7 +26,8 @@ halfway bounce-back wall slips noticeably (its error grows like (tau - 1/2)^2)."
 TAU_WARN = (0.55, 3.0)
 """Outside this range the run is allowed, with a warning (stability / wall accuracy)."""
 MIN_CELLS_PER_DIAMETER = 6.0
-"""The paper's resolution (Section 3): at least 6 lattice cells per smallest diameter."""
+"""The paper's resolution rule (Section 3): at least 6 lattice cells per particle diameter
+(fewer per smallest diameter is warned about)."""
 BEHIND_PLATEN_CELLS = 3
 """Lattice cells kept behind every platen at its farthest position."""
 
@@ -141,10 +141,12 @@ def check_parameters(
         )
     cells = config.specimen.min_diameter / config.fluid.dx
     if cells < MIN_CELLS_PER_DIAMETER:
-        raise ConfigError(
-            f"[fluid] dx = {config.fluid.dx:.4e}: only {cells:.2f} cells per smallest "
-            f"diameter; at least {MIN_CELLS_PER_DIAMETER:g} are needed (dx <= "
-            f"{config.specimen.min_diameter / MIN_CELLS_PER_DIAMETER:.4e} m)"
+        # A warning, not an error: Table 1 itself (0.71 um, dx = 0.123 um) has 5.77.
+        notes.append(
+            f"[fluid] dx = {config.fluid.dx:.4e}: {cells:.2f} cells per smallest diameter, "
+            f"fewer than {MIN_CELLS_PER_DIAMETER:g}; drag is under-resolved (6 cells per "
+            f"diameter: 6-14% low, docs/lbm.md); dx <= "
+            f"{config.specimen.min_diameter / MIN_CELLS_PER_DIAMETER:.4e} m gives 6"
         )
     if dem_dt > config.timestep * (1 + 1e-12):
         raise ConfigError(
@@ -153,6 +155,22 @@ def check_parameters(
         )
     slab_cells(config)
     for note in notes:
-        warnings.warn(note, stacklevel=2)
         print(f"warning: {note}", file=sys.stderr)
     return notes
+
+
+def servo_stiffness_factor(config: Config, units: UnitConverter, platens: Platens) -> float:
+    """Stiffness a stress-controlled platen feels with the pore fluid, relative to the
+    skeleton's alone (the servo of :mod:`coupler.platens` is tuned for the latter).
+
+    Skeleton: one row of contacts, ``K^n L / d_mean``. Undrained pore fluid (every lattice
+    cell compresses, see :mod:`coupler.skempton`): moving a platen by ``dx`` changes the
+    volume by ``L L_z dx`` of ``W L L_z``, i.e. ``dp = dx / (W beta)`` on the platen's
+    ``L L_z``: ``k_fluid = L L_z / (W beta)``. Returns ``1 + k_fluid / k_skeleton`` with
+    the smaller specimen span as ``W`` (the stiffer direction).
+    """
+    s = config.specimen
+    d_mean = 0.5 * (s.min_diameter + s.max_diameter)
+    span = min(platens.width, platens.height)
+    k_ratio = platens.thickness * d_mean / (span * units.beta * config.material.normal_stiffness)
+    return 1.0 + k_ratio

@@ -23,6 +23,9 @@ Layout (SI units; compression positive; 2D tensors are (.., 2, 2) with 0 = x, 1 
                                    callers may add any further column (NaN-padded).
     /snapshots/<nnn>/          attrs: axial_strain, time; datasets as in /particles plus
                                    stress (N,2,2) Pa; <nnn> = 000, 001, ...
+    /fluid/<nnn>/              coupled runs: attrs axial_strain; one dataset per fluid field
+                                   of the lattice mid-plane (e.g. pressure (ny,nx) Pa,
+                                   velocity (ny,nx,2) m/s, solid_fraction (ny,nx))
     /summary                   attrs: the run's summary (the dict the command returns)
 
 A specimen file also holds, in ``/`` attrs: porosity, confining_stress (Pa),
@@ -57,21 +60,25 @@ def config_json(config) -> str:
 
 
 class ResultFile:
-    """An open HDF5 result file with the layout of this module's docstring."""
+    """An open HDF5 result file with the layout of this module's docstring.
 
-    def __init__(self, path: Path, kind: str, config, mode: str = ""):
+    ``ResultFile(path, kind, config, mode)`` creates (truncates) the file;
+    :func:`reopen_result` opens an existing one to append (restart from a checkpoint).
+    """
+
+    def __init__(self, path: Path, kind: str, config, mode: str = "", *,
+                 _h5: h5py.File | None = None):
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.h5 = h5py.File(self.path, "w")
-        self.h5.attrs.update(
-            kind=kind,
-            mode=mode,
-            config=config_json(config),
-            created=datetime.datetime.now(datetime.timezone.utc).isoformat(),
-        )
-        self._series = self.h5.create_group("timeseries")
-        self._snapshots = self.h5.create_group("snapshots")
-        self._rows = 0
+        if _h5 is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            _h5 = h5py.File(self.path, "w")
+            _h5.attrs.update(kind=kind, mode=mode, config=config_json(config),
+                             created=datetime.datetime.now(datetime.timezone.utc).isoformat())
+        self.h5 = _h5
+        self._series = self.h5.require_group("timeseries")
+        self._snapshots = self.h5.require_group("snapshots")
+        self._fluid = self.h5.require_group("fluid")
+        self._rows = max((len(ds) for ds in self._series.values()), default=0)
 
     def __enter__(self) -> ResultFile:
         return self
@@ -90,7 +97,7 @@ class ResultFile:
 
     def append(self, row: dict[str, float]) -> None:
         """One time-series sample; a column seen for the first time is NaN-padded before."""
-        for key, value in row.items():
+        for key in row:
             if key not in self._series:
                 ds = self._series.create_dataset(
                     key,
@@ -127,6 +134,14 @@ class ResultFile:
         name = f"snapshots/{len(self._snapshots):03d}"
         self.write_particles(particles, name, axial_strain=axial_strain, time=time)
 
+    def write_fluid_field(self, fields: dict[str, np.ndarray], axial_strain: float) -> None:
+        """Fluid fields of the lattice mid-plane under /fluid/<nnn> (coupled runs)."""
+        g = self._fluid.create_group(f"{len(self._fluid):03d}")
+        for key, value in fields.items():
+            g.create_dataset(key, data=np.asarray(value), compression="gzip")
+        g.attrs["axial_strain"] = axial_strain
+        self.h5.flush()
+
     def write_walls(self, names, positions) -> None:
         """Platen names and inner-face positions (m) under /walls."""
         if "walls" in self.h5:
@@ -140,6 +155,16 @@ class ResultFile:
         g = self.h5.require_group("summary")
         g.attrs.update({k: _attr(v) for k, v in summary.items()})
         self.h5.flush()
+
+
+def reopen_result(path: Path, rows: int) -> ResultFile:
+    """Open an existing result file to continue it: the time series are cut back to their
+    first ``rows`` samples (those a checkpoint knows about); snapshots are kept."""
+    h5 = h5py.File(path, "a")
+    for ds in h5.require_group("timeseries").values():
+        ds.resize((min(rows, len(ds)),))
+    return ResultFile(path, str(h5.attrs.get("kind", "")), None, str(h5.attrs.get("mode", "")),
+                      _h5=h5)
 
 
 def _attr(value):
@@ -159,6 +184,7 @@ class Result:
     particles: dict[str, np.ndarray]
     walls: np.ndarray
     snapshots: list[dict]
+    fluid: list[dict]
 
 
 def read_result(path: Path) -> Result:
@@ -174,6 +200,7 @@ def read_result(path: Path) -> Result:
             snap = {k: ds[...] for k, ds in g.items()}
             snap.update(dict(g.attrs))
             snapshots.append(snap)
-    return Result(
-        attrs=attrs, timeseries=series, particles=particles, walls=walls, snapshots=snapshots
-    )
+        fluid = [{**{k: ds[...] for k, ds in h5["fluid"][name].items()},
+                  **dict(h5["fluid"][name].attrs)} for name in sorted(h5.get("fluid", {}))]
+    return Result(attrs=attrs, timeseries=series, particles=particles, walls=walls,
+                  snapshots=snapshots, fluid=fluid)

@@ -17,6 +17,9 @@ Control modes of a platen (velocities are *inward*, positive = compressing):
               (span / d rows of length / d contacts in series) and T = (span / d) * t_c the
               time a stress wave needs to cross it (t_c = pi sqrt(m / K^n), the contact
               time of mean spheres); span cancels: speed = gain dN d / (K^n length t_c).
+              An integral term, dN -> dN + int(dN dt) / T_i with T_i = 2 T / gain (damping
+              ratio ~0.7 for the first-order loop), removes the lag a moving target or a
+              dilating specimen would otherwise leave (~20 % of sigma_c in drained shear).
 ``area``      the constant-area rule of DEM-CV: the pair of side platens moves so that
               width x height at the end of every interval equals the initial area.
 
@@ -58,6 +61,8 @@ class Platen:
     target_stress: float = 0.0
     external_force: float = 0.0
     force: float = 0.0
+    integral: float = 0.0
+    """Time integral of the servo's force error (N s), its integral (I) term."""
 
     @property
     def axis(self) -> int:
@@ -91,18 +96,27 @@ class Platens:
         self.mean_diameter = mean_diameter
         mass = material.density * np.pi / 6.0 * mean_diameter**3
         self.contact_time = np.pi * np.sqrt(mass / material.normal_stiffness)
-        """t_c (s) of two spheres of the mean diameter (m_eff = m / 2 gives pi sqrt(m/2k));
-        the servo uses pi sqrt(m / K^n), a conservative (longer) value."""
-        self.platens = {n: Platen(n, p) for n, p in zip(NAMES, packing.walls)}
-        self._origin = dict(zip(NAMES, packing.walls))
+        """t_c = pi sqrt(m / K^n) (s), m the mass of a mean sphere: a little longer than the
+        contact time of two of them (m_eff = m / 2), so the servo errs on the slow side."""
+        self.platens = {n: Platen(n, p) for n, p in zip(NAMES, packing.walls, strict=True)}
+        self._origin = dict(zip(NAMES, packing.walls, strict=True))
+        self._reference: dict[str, float] = {}
         self.width0, self.height0 = packing.width, packing.height
+        """Width and height (m) at creation: the reference of the strains."""
         self.area0 = packing.area
+        """Area (m^2) kept by the constant-area rule."""
         self.time = 0.0
         self.steps = 0
         self.liggghts_seconds = 0.0
         """Wall-clock time spent inside LIGGGHTS' ``run`` (s)."""
-        self.gain = 0.2
+        self.gain = 0.6
+        """Servo gain ([biaxial] servo_gain)."""
         self.max_speed = np.inf
+        """Speed cap (m/s) of stress-controlled platens."""
+        self.stiffness_factor = 1.0
+        """Stiffness the servo sees, relative to the skeleton's row of contacts; a coupled run
+        adds the pore fluid's (:func:`coupler.fluid.servo_stiffness_factor`)."""
+        self._wall_velocity: dict[str, list[float]] = {}
         self._create(domain, workdir)
 
     # ---------------------------------------------------------------- set-up
@@ -113,11 +127,15 @@ class Platens:
         z = (domain.lo[2], domain.hi[2])
         for name in NAMES:
             centre = cy if self.platens[name].axis == 0 else cx
+            # one rectangle (two triangles): mesh cost grows with the triangle count, and the
+            # box is not periodic, so big triangles are safe (see coupler.specimen)
             path = write_platen_stl(workdir / f"platen_{name}.stl", "xy"[_AXIS[name]],
-                                    self._origin[name], (centre - half, centre + half), z)
+                                    self._origin[name], (centre - half, centre + half), z,
+                                    element_size=2.0 * half)
             self.lmp.add_mesh_wall(name, path, self.material)
         for name in NAMES:
             self.lmp.move_wall(name, (0.0, 0.0, 0.0))
+            self._wall_velocity[name] = [0.0, 0.0, 0.0]
         self.lmp.commands(
             [
                 f"compute {WALL_CONTACTS} all wall/gran/local id force",
@@ -169,12 +187,14 @@ class Platens:
             self.platens[n].mode, self.platens[n].speed = "velocity", float(speed)
 
     def set_stress(self, names, target: float) -> None:
-        """Stress control towards ``target`` (Pa, compression positive); may change any time."""
+        """Stress control towards ``target`` (Pa, compression positive); may change any time
+        (the servo's integral term is kept, so a change of target is followed smoothly)."""
         for n in names:
             self.platens[n].mode, self.platens[n].target_stress = "stress", float(target)
 
     def set_constant_area(self) -> None:
-        """DEM-CV rule for the side platens: width follows area0 / height."""
+        """DEM-CV rule for the side platens: width follows area0 / height, area0 the area now."""
+        self.area0 = self.area
         for n in ("left", "right"):
             self.platens[n].mode = "area"
 
@@ -184,11 +204,17 @@ class Platens:
         for n, f in forces.items():
             self.platens[n].external_force = float(f)
 
-    def _servo_speed(self, p: Platen) -> float:
+    def _servo_speed(self, p: Platen, interval: float) -> float:
         length = self.contact_length(p.name)
         error = p.target_stress * length * self.thickness - (p.force + p.external_force)
-        speed = self.gain * error * self.mean_diameter / (
-            self.material.normal_stiffness * length * self.contact_time)
+        per_force = self.gain * self.mean_diameter / (
+            self.stiffness_factor * self.material.normal_stiffness * length * self.contact_time)
+        span = self.width if p.axis == 0 else self.height
+        integral_time = 2.0 * (span / self.mean_diameter) * self.contact_time / self.gain
+        integral = p.integral + error * interval
+        speed = per_force * (error + integral / integral_time)
+        if abs(speed) < self.max_speed:  # no integration while saturated (anti-windup)
+            p.integral = integral
         return float(np.clip(speed, -self.max_speed, self.max_speed))
 
     def _area_speed(self, interval: float) -> float:
@@ -196,19 +222,24 @@ class Platens:
         next_height = self.height - (top.speed + bottom.speed) * interval
         return 0.5 * (self.width - self.area0 / next_height) / interval
 
-    def advance(self, steps: int) -> None:
-        """Choose every platen's speed, run ``steps`` DEM steps, read positions and forces."""
+    def advance(self, steps: int, control: bool = True) -> None:
+        """Choose every platen's speed (unless ``control`` is False: keep them), run ``steps``
+        DEM steps, read positions and forces.  LIGGGHTS is only told about a platen's
+        velocity when it changed (each change costs a LIGGGHTS re-initialisation)."""
         interval = steps * self.lmp.timestep
-        for p in self.platens.values():
-            if p.mode == "stress":
-                p.speed = self._servo_speed(p)
-        side = self._area_speed(interval)
-        for p in self.platens.values():
-            if p.mode == "area":
-                p.speed = side
-            velocity = [0.0, 0.0, 0.0]
-            velocity[p.axis] = p.inward * p.speed
-            self.lmp.move_wall(p.name, velocity)
+        if control:
+            for p in self.platens.values():
+                if p.mode == "stress":
+                    p.speed = self._servo_speed(p, interval)
+            side = self._area_speed(interval)
+            for p in self.platens.values():
+                if p.mode == "area":
+                    p.speed = side
+                velocity = [0.0, 0.0, 0.0]
+                velocity[p.axis] = p.inward * p.speed
+                if velocity != self._wall_velocity.get(p.name):
+                    self.lmp.move_wall(p.name, velocity)
+                    self._wall_velocity[p.name] = velocity
         start = time.perf_counter()
         self.lmp.run(steps)
         self.liggghts_seconds += time.perf_counter() - start
@@ -217,10 +248,13 @@ class Platens:
         self.read()
 
     def read(self) -> None:
-        """Update positions (moved reference point) and compressive normal forces (N)."""
+        """Update positions (displacement of the moved reference point since the first read)
+        and compressive normal forces (N).  The first read must come before any motion: a
+        restart file restores the reference point of a mesh fix with its earlier motion."""
         for p in self.platens.values():
             vec = self.lmp.fix_vector(p.name, 9)
-            p.position = self._origin[p.name] + vec[6 + p.axis]
+            reference = self._reference.setdefault(p.name, vec[6 + p.axis])
+            p.position = self._origin[p.name] + vec[6 + p.axis] - reference
             p.force = -vec[p.axis] * p.inward
 
     def wall_contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

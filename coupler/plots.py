@@ -7,6 +7,7 @@
                            nearest 10 % strain, over the local deviatoric strain rate (Fig. 8)
 * ``particle_stress_<e>.png`` particle stresses (Eq. 9) at that snapshot with the shear-band
                            contour of the same strain-rate field (Fig. 9)
+* :func:`plot_bvalue`: wall fluid stress vs time and B vs fluid compressibility (Fig. 4)
 
 Shear bands are a computed field, :func:`coupler.stress.deviatoric_strain_rate_grid` (grid
 of 2 mean diameters), outlined where it exceeds ``BAND_FACTOR`` times its median.  The
@@ -16,8 +17,10 @@ a figure.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
+import h5py
 import matplotlib
 
 matplotlib.use("Agg")
@@ -165,3 +168,30 @@ def plot_result(path) -> list[Path]:
             ax.set_title(f"{title}, axial strain {100 * snap['axial_strain']:.1f} %")
             written.append(_save(fig, Path(f"{stem}_{name}_{tag}.png")))
     return written
+
+
+def plot_bvalue(path) -> list[Path]:
+    """Fig. 4 from a B-value result file (``coupler.bvalue``): (a) mean fluid stress on the
+    platens vs time for every compressibility, (b) measured and Skempton B vs compressibility."""
+    path = Path(path)
+    with h5py.File(path, "r") as h5:
+        rows = json.loads(h5.attrs["results"])
+        histories = {name: (g["time"][...], g["wall_fluid_stress"][...])
+                     for name, g in h5.items() if "time" in g}
+    fig, (ax_a, ax_b) = plt.subplots(1, 2, figsize=(10, 4))
+    for name, (t, stress) in histories.items():
+        ax_a.plot(1e3 * t, stress, label=name)
+    ax_a.set_xlabel("time (ms)")
+    ax_a.set_ylabel("mean fluid stress on platens (Pa)")
+    if histories:
+        ax_a.legend(fontsize=7)
+    beta = [r["beta"] for r in rows]
+    ax_b.semilogx(beta, [r["B"] for r in rows], "o-", label="DEM-LBM")
+    for key, label in (("B_theory_2d", "Skempton, 2D porosity"),
+                       ("B_theory_lattice", "Skempton, lattice fluid fraction")):
+        if all(key in r for r in rows):
+            ax_b.semilogx(beta, [r[key] for r in rows], "s--", label=label)
+    ax_b.set_xlabel("fluid compressibility (1/Pa)")
+    ax_b.set_ylabel("B")
+    ax_b.legend(fontsize=7)
+    return [_save(fig, path.with_name(path.stem + "_bvalue.png"))]

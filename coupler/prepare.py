@@ -23,7 +23,10 @@ elastic energy < ``kinetic_ratio_tolerance``, every platen stress within
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -40,8 +43,9 @@ from coupler.output import ResultFile, read_result
 from coupler.platens import NAMES, Platens
 from coupler.stress import define_pair_contacts, measures, read_contacts
 
-MAX_IMPACT_OVERLAP = 1e-3
-"""Platen speed cap as overlap/diameter of an impact: v_max = 1e-3 d omega_0."""
+MAX_IMPACT_OVERLAP = 1e-2
+"""Platen speed cap as overlap/diameter of an impact: v_max = 1e-2 d omega_0 (matters only
+while the loose packing is compacted; near equilibrium the servo is slower)."""
 CHECK_INTERVALS = 25
 """Control intervals between two equilibrium checks."""
 SPECIMEN_H5 = "specimen.h5"
@@ -90,14 +94,33 @@ class DemRun:
     def set_friction(self, friction: float | None) -> None:
         """Redefine the material's properties with a new contact friction (None: the config's)."""
         self.material = contact_material(self.config, friction)
-        self.lmp.commands(self.material.property_commands())
+        self.lmp.commands(material_property_commands(self.material))
 
     def close(self) -> None:
         self.lmp.close()
 
 
+def material_property_commands(material: ContactMaterial) -> list[str]:
+    """The material's property commands, with elastic particle-platen contacts.
+
+    Hysteretic model: particle-platen pairs get E_r = 1 (Eq. 6 with equal loading and
+    unloading stiffness).  The paper's rigid frictionless walls need no dissipation, and
+    elastic wall contacts carry no loading history: LIGGGHTS' restart file does not keep the
+    history of mesh-wall contacts (seen: wall forces jumped to ~2x after a restart with
+    E_r = 100), and a servo sees one platen stiffness whether it advances or retreats.
+    """
+    commands = material.property_commands()
+    if material.unloading_ratio == 1.0:
+        return commands
+    n, p = material.ntypes, material.particle_type
+    values = " ".join(repr(material.unloading_ratio if i == j == p else 1.0)
+                      for i in range(1, n + 1) for j in range(1, n + 1))
+    return [*commands, "fix mat_UnloadingStiffness all property/global UnloadingStiffness "
+            f"peratomtypepair {n} {values}"]
+
+
 def max_platen_speed(config: Config) -> float:
-    """Speed cap (m/s) of stress-controlled platens: MAX_IMPACT_OVERLAP d omega_0 with
+    """Speed cap (m/s) of stress-controlled platens: MAX_IMPACT_OVERLAP d omega_0, with
     omega_0 = sqrt(K^n / m) of a sphere of the mean diameter."""
     s = config.specimen
     d = 0.5 * (s.min_diameter + s.max_diameter)
@@ -124,11 +147,12 @@ def open_dem_run(
     material = contact_material(config, friction)
     lmp = Liggghts(log_path)
     if restart is not None:
-        lmp.commands(sp.restart_commands(restart, s.max_diameter))
-        lmp.commands(material.property_commands())
+        with _c_stdout_to_devnull():  # read_restart prints "version 3 8" on the C stdout
+            lmp.commands(sp.restart_commands(restart, s.max_diameter))
     else:
         lmp.commands(sp.system_commands(data_file, s.max_diameter))
-        lmp.commands(material.commands())
+        lmp.commands([material.pair_style(), "pair_coeff * *"])
+    lmp.commands(material_property_commands(material))
     lmp.timestep = config.timestep
     # check/timestep/gran needs a Young's modulus: a nominal E = K^n / d_min (soft_particles
     # lifts LIGGGHTS' 5e6 Pa floor); its Rayleigh/Hertz warnings go to the log.
@@ -156,6 +180,22 @@ def open_dem_run(
     lmp.setup()
     platens.read()
     return DemRun(config, lmp, platens, material)
+
+
+@contextlib.contextmanager
+def _c_stdout_to_devnull():
+    """Send file descriptor 1 to /dev/null meanwhile (keeps ``--json`` output clean)."""
+    libc = ctypes.CDLL(None)
+    sys.stdout.flush()
+    saved = os.dup(1)
+    with open(os.devnull, "w") as null:
+        os.dup2(null.fileno(), 1)
+        try:
+            yield
+        finally:
+            libc.fflush(None)
+            os.dup2(saved, 1)
+            os.close(saved)
 
 
 def equilibrium_reached(row: dict[str, float], run: DemRun) -> bool:
@@ -262,8 +302,8 @@ def run_prepare(config: Config, json_summary: bool = False) -> dict:
         "steps": run.platens.steps,
         "liggghts_s": run.platens.liggghts_seconds,
         "wall_clock_s": time.perf_counter() - wall_start,
-        "output": str(out / SPECIMEN_H5),
-        "restart": str(restart),
+        "output": str((out / SPECIMEN_H5).resolve()),
+        "restart": str(restart.resolve()),
     }
     with ResultFile(out / SPECIMEN_H5, "specimen", config) as h5:
         h5.write_particles({**particles, "stress": sigma_p})

@@ -152,12 +152,13 @@ def write_data_file(path: Path, packing: Packing, density: float, domain: Domain
         f"{len(packing.radii)} atoms",
         "2 atom types",
         "",
-        *(f"{lo:.17g} {hi:.17g} {a}lo {a}hi" for a, lo, hi in zip("xyz", domain.lo, domain.hi)),
+        *(f"{lo:.17g} {hi:.17g} {a}lo {a}hi"
+          for a, lo, hi in zip("xyz", domain.lo, domain.hi, strict=True)),
         "",
         "Atoms",
         "",
     ]
-    for i, p, r in zip(packing.ids, packing.positions, packing.radii):
+    for i, p, r in zip(packing.ids, packing.positions, packing.radii, strict=True):
         lines.append(
             f"{i} {PARTICLE_TYPE} {2 * r:.17g} {density:.17g} {p[0]:.17g} {p[1]:.17g} {p[2]:.17g}"
         )

@@ -4,12 +4,9 @@ import math
 
 import numpy as np
 
+from lbm.errors import LatticeInstability
 from lbm.fields import moments
 from lbm.lattice import CS2
-
-
-class LatticeInstability(RuntimeError):
-    """The lattice state became unphysical; the message names step, cell, cause and fix."""
 
 
 def check_stats(stats, step, mach_limit, f):

@@ -74,11 +74,11 @@ def add_body_force(f, force):
     pressure-driven (body-force-driven) channel flows.
     """
     nz, ny, nx = f.shape[1], f.shape[2], f.shape[3]
-    for q in range(Q):
-        dq = 3.0 * W[q] * (E[q, 0] * force[0] + E[q, 1] * force[1] + E[q, 2] * force[2])
-        if dq == 0.0:
-            continue
-        for z in prange(nz):
+    for z in prange(nz):
+        for q in range(Q):
+            dq = 3.0 * W[q] * (E[q, 0] * force[0] + E[q, 1] * force[1] + E[q, 2] * force[2])
+            if dq == 0.0:
+                continue
             for y in range(ny):
                 for x in range(nx):
                     f[q, z, y, x] += dq

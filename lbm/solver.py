@@ -14,6 +14,7 @@ instability check. Forces on particles and platens are those of the last step.
 import time
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from lbm.diagnostics import check_stats
@@ -27,6 +28,8 @@ from lbm.walls import fluid_rectangle, move_rectangle, strip_offsets, wall_step
 MAGIC = 3.0 / 16.0
 #: z planes are split into this many chunks for the force sums (see psm_step)
 FORCE_CHUNKS = 8
+#: lattices smaller than this run serially (see FluidSolver.step)
+SERIAL_CELLS = 32768
 _PRECISIONS = {"fp64": np.float64, "fp32": np.float32}
 _WALLS = {True: "xy", False: "", "xy": "xy", "y": "y", "": ""}
 
@@ -221,7 +224,23 @@ class FluidSolver:
 
     # ---- time stepping ---------------------------------------------------------------------
     def step(self, n=1):
-        """Advance ``n`` lattice time steps."""
+        """Advance ``n`` lattice time steps.
+
+        Lattices below ``SERIAL_CELLS`` cells run on one thread: there a parallel launch
+        costs more than the work (measured ~10x slower on a loaded 2-core machine).
+        """
+        nx, ny, nz = self.shape
+        if nx * ny * nz >= SERIAL_CELLS:
+            self._step(n)
+            return
+        threads = numba.get_num_threads()
+        numba.set_num_threads(1)
+        try:
+            self._step(n)
+        finally:
+            numba.set_num_threads(threads)
+
+    def _step(self, n):
         tau = self.units.tau
         nx, ny, _ = self.shape
         for _ in range(n):

@@ -3,18 +3,17 @@
 import numpy as np
 from numba import njit, prange
 
-from lbm.kernels import FASTMATH
-from lbm.kernels.rows import collide_bgk_row, gather_row_periodic, moments_row, row_stats
+from lbm.kernels.rows import NROW, OPT, S, collide_block, row_offsets, stats_block, store_block
 from lbm.lattice import Q
 
 
-@njit(parallel=True, cache=True, fastmath=FASTMATH)
+@njit(parallel=True, cache=True, **OPT)
 def bgk_step(f, g, omega, omega_m, stats):
     """One time step ``g = collide(stream(f))`` on the whole box.
 
     Parameters
     ----------
-    f : (Q, nz, ny, nx) float64 or float32
+    f : (Q, nz, ny, nx) float64 or float32, C-contiguous
         Shifted post-collision populations of the previous step (read only).
     g : same as ``f``
         Receives the shifted post-collision populations of this step.
@@ -24,17 +23,27 @@ def bgk_step(f, g, omega, omega_m, stats):
         Odd-moment rate; ``omega`` for BGK, see :func:`lbm.kernels.rows.collide_bgk_row`.
     stats : (nz, 3) float64, out
         Per z plane: min density, max ``u.u``, and a NaN-propagating sum.
+
+    Each row is processed in blocks of at most ``rows.S`` cells: the 15 pulled populations
+    are read straight from ``f``, the collided cells go to a flat L1 row buffer, then one
+    copy loop per direction writes ``g`` (see the fast-path notes in :mod:`lbm.kernels.rows`).
     """
     nz, ny, nx = f.shape[1], f.shape[2], f.shape[3]
+    ff = f.reshape(-1)
+    gg = g.reshape(-1)
     for z in prange(nz):
-        buf = np.empty((Q, nx))
-        mom = np.empty((5, nx))
+        ob = np.empty(NROW * S)
+        offs = np.empty(Q, np.int64)
+        wrap = np.empty(Q, np.int64)
+        base = np.empty(Q, np.int64)
         st = stats[z]
         st[0] = np.inf
         st[1] = 0.0
         st[2] = 0.0
         for y in range(ny):
-            gather_row_periodic(f, z, y, buf)
-            moments_row(buf, 0, nx, mom)
-            row_stats(mom, 0, nx, st)
-            collide_bgk_row(buf, 0, nx, mom, omega, omega_m, g, z, y)
+            row_offsets(z, y, nz, ny, nx, wrap, base)
+            for xb in range(0, nx, S):
+                n = min(S, nx - xb)
+                collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, False)
+                stats_block(ob, n, st)
+                store_block(ob, gg, base, xb, n)

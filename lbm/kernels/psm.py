@@ -1,38 +1,42 @@
 """Fused pull collide-and-stream with partially saturated cells (Eqs. 20-24).
 
-Rows that contain no solid take the plain BGK path of :mod:`lbm.kernels.rows`; the
+Row blocks that contain no solid take the plain BGK path of :mod:`lbm.kernels.rows`; the
 others the two-solid PSM collision. Hydrodynamic forces and torques are accumulated in
-the same pass, per chunk of z planes, from the pre-collision moments (see :func:`solid_row`).
+the same pass, per chunk of z planes, from the pre-collision moments (see
+:func:`lbm.kernels.rows.force_block`).
 """
 
 import numpy as np
 from numba import njit, prange
 
-from lbm.kernels import FASTMATH
 from lbm.kernels.rows import (
-    collide_bgk_row,
-    collide_psm_row,
-    gather_row_periodic,
-    moments_row,
-    row_stats,
-    solid_row,
+    NROW,
+    OPT,
+    S,
+    block_has_solid,
+    collide_block,
+    force_block,
+    row_offsets,
+    solid_block,
+    stats_block,
+    store_block,
 )
 from lbm.lattice import Q
 
 
-@njit(parallel=True, cache=True, fastmath=FASTMATH)
+@njit(parallel=True, cache=True, **OPT)
 def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, force_box, acc, stats):
     """One PSM time step ``g = collide(stream(f))``, periodic on every axis.
 
     Parameters
     ----------
-    f, g : (Q, nz, ny, nx) float64 or float32
+    f, g : (Q, nz, ny, nx) float64 or float32, C-contiguous
         Shifted populations, previous (read) and new (written).
     tau : float
         Relaxation time.
     omega_m : float
         Odd-moment rate (``1/tau`` for BGK; TRT otherwise).
-    eps, ids : (2, nz, ny, nx) float32 / int32
+    eps, ids : (2, nz, ny, nx) float32 / int32, C-contiguous
         Per-cell covering fractions and particle indices (:mod:`lbm.solids`).
     centres, vels, omegas : (N, 3) float64
         Particle state in lattice units (see :func:`lbm.kernels.rows.solid_row`).
@@ -50,34 +54,44 @@ def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, force_
     stats : (nz, 3) float64, out
         As in :func:`lbm.kernels.bgk.bgk_step`.
     """
-    nz, nx = f.shape[1], f.shape[3]
+    nz, ny, nx = f.shape[1], f.shape[2], f.shape[3]
     omega = 1.0 / tau
+    tm = tau - 0.5
+    iperiod = np.zeros(3)
+    for a in range(3):
+        if period[a] > 0.0:
+            iperiod[a] = 1.0 / period[a]
+    ff = f.reshape(-1)
+    gg = g.reshape(-1)
+    epsf = eps.reshape(-1)
+    idsf = ids.reshape(-1)
+    vol = nz * ny * nx
     acc[:] = 0.0
     nchunk = acc.shape[0]
     for c in prange(nchunk):
-        buf = np.empty((Q, nx))
-        mom = np.empty((5, nx))
-        sol = np.empty((9, nx))
+        ob = np.empty(NROW * S)
+        offs = np.empty(Q, np.int64)
+        wrap = np.empty(Q, np.int64)
+        base = np.empty(Q, np.int64)
         for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
-            _psm_plane(f, g, z, tau, omega, omega_m, eps, ids, centres, vels, omegas, period,
-                       force_box, acc, c, stats[z], buf, mom, sol)
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def _psm_plane(f, g, z, tau, omega, omega_m, eps, ids, centres, vels, omegas, period,
-               force_box, acc, chunk, st, buf, mom, sol):
-    """One z plane of :func:`psm_step`; forces go to ``acc[chunk]``."""
-    ny, nx = f.shape[2], f.shape[3]
-    st[0] = np.inf
-    st[1] = 0.0
-    st[2] = 0.0
-    for y in range(ny):
-        gather_row_periodic(f, z, y, buf)
-        moments_row(buf, 0, nx, mom)
-        row_stats(mom, 0, nx, st)
-        fx1 = force_box[1] if force_box[2] <= y < force_box[3] else force_box[0]
-        if solid_row(eps, ids, z, y, 0, nx, mom, tau, centres, vels, omegas, period,
-                     sol, acc, chunk, force_box[0], fx1):
-            collide_psm_row(buf, 0, nx, mom, sol, omega, omega_m, g, z, y)
-        else:
-            collide_bgk_row(buf, 0, nx, mom, omega, omega_m, g, z, y)
+            st = stats[z]
+            st[0] = np.inf
+            st[1] = 0.0
+            st[2] = 0.0
+            for y in range(ny):
+                row_offsets(z, y, nz, ny, nx, wrap, base)
+                fx0 = force_box[0]
+                fx1 = force_box[1] if force_box[2] <= y < force_box[3] else fx0
+                for xb in range(0, nx, S):
+                    n = min(S, nx - xb)
+                    e0 = (z * ny + y) * nx + xb
+                    if block_has_solid(epsf, e0, vol, n):
+                        solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas,
+                                    period, iperiod, ob)
+                        collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, True)
+                        force_block(ob, idsf, e0, vol, max(fx0 - xb, 0), min(fx1 - xb, n), xb,
+                                    y, z, centres, vels, omegas, period, iperiod, acc, c)
+                    else:
+                        collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, False)
+                    stats_block(ob, n, st)
+                    store_block(ob, gg, base, xb, n)

@@ -16,7 +16,7 @@ is computed once.
 """
 
 import numpy as np
-from numba import njit
+from numba import njit, uint64
 
 from lbm.kernels import FASTMATH
 from lbm.lattice import OPP, E, Q, W
@@ -25,41 +25,7 @@ PAIRS = np.array([q for q in range(1, Q) if q < OPP[q]], dtype=np.int64)
 EF = E.astype(np.float64)
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def gather_row_periodic(f, z, y, buf):
-    """Pull (stream) the row ``(z, y, :)``: ``buf[q, x] = f[q, z-ez, y-ey, x-ex]``, periodic.
-
-    No modulo in the x loop: the wrapped end cell is copied separately.
-    """
-    nz, ny, nx = f.shape[1], f.shape[2], f.shape[3]
-    for q in range(Q):
-        zs = z - E[q, 2]
-        if zs < 0:
-            zs += nz
-        elif zs >= nz:
-            zs -= nz
-        ys = y - E[q, 1]
-        if ys < 0:
-            ys += ny
-        elif ys >= ny:
-            ys -= ny
-        src = f[q, zs, ys]
-        b = buf[q]
-        ex = E[q, 0]
-        if ex == 0:
-            for x in range(nx):
-                b[x] = src[x]
-        elif ex == 1:
-            b[0] = src[nx - 1]
-            for x in range(1, nx):
-                b[x] = src[x - 1]
-        else:
-            for x in range(nx - 1):
-                b[x] = src[x + 1]
-            b[nx - 1] = src[0]
-
-
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def moments_row(buf, x0, x1, mom):
     """Density and velocity (Eqs. 11-12) of cells ``x0:x1`` from shifted populations."""
     drho, ux, uy, uz, rho = mom[0], mom[1], mom[2], mom[3], mom[4]
@@ -84,23 +50,6 @@ def moments_row(buf, x0, x1, mom):
         ux[x] *= inv
         uy[x] *= inv
         uz[x] *= inv
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def row_stats(mom, x0, x1, stats):
-    """Fold ``min rho``, ``max u.u`` and ``sum rho`` (NaN-propagating) of the row into ``stats``."""
-    drho, ux, uy, uz, rho = mom[0], mom[1], mom[2], mom[3], mom[4]
-    rmin = stats[0]
-    u2max = stats[1]
-    rsum = 0.0
-    for x in range(x0, x1):
-        u2 = ux[x] * ux[x] + uy[x] * uy[x] + uz[x] * uz[x]
-        rmin = min(rmin, rho[x])
-        u2max = max(u2max, u2)
-        rsum += drho[x] + u2
-    stats[0] = rmin
-    stats[1] = u2max
-    stats[2] += rsum
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -286,3 +235,355 @@ def collide_psm_row(buf, x0, x1, mom, sol, omega, omega_m, out, z, y):
             dm = (1.0 - sb) * omega_m * (odd - 0.5 * (fq - fo))
             oq[x] = fq + dp + dm + sb * (fo - fq) + seven + sodd - sb * (even - odd)
             oo[x] = fo + dp - dm + sb * (fq - fo) + seven - sodd - sb * (even + odd)
+
+
+# ---- fast path of the bulk kernels (bgk_step, psm_step) ---------------------------------------
+# Why it looks like this (each item measured to block LLVM's loop vectoriser):
+# * ``error_model="numpy"``: the default "python" model puts a ZeroDivisionError branch on
+#   ``1.0 / rho`` ("early exit loop").
+# * Stores go to ONE flat row buffer at the compile-time row stride ``S`` (rows of a 2-D array
+#   sit at a run-time stride: "unsafe dependent memory operations"); then one plain copy loop
+#   per direction writes ``g``. ``S`` is not a multiple of 512 doubles (4 KiB): 15 rows 8 KiB
+#   apart alias in the L1 sets (1024 -> 1032: 9.9 -> 4.2 ns/cell for the collision).
+# * Indices are cast to ``uint64``: numba wraps negative signed indices, which turns the loads
+#   into gathers.
+# * The 15 pulled populations are read straight from ``f`` at per-row offsets (no gather
+#   copy); the two end cells of a row, whose x neighbour wraps, take a second one-cell pass.
+# * Each cell is computed fully unrolled over the 15 directions.
+
+S = 1032
+#: rows of the flat row buffer: populations 0..14, then the cell moments, then PSM solid data
+R_RHO, R_UX, R_UY, R_UZ, R_U2 = 15, 16, 17, 18, 19
+R_BT, R_B1, R_V1, R_B2, R_V2 = 20, 21, 22, 25, 26  # R_V1/R_V2: x, y, z in three rows each
+NROW = 29
+OPT = {"fastmath": FASTMATH, "error_model": "numpy"}
+#: only for the min/max statistics: NaN reaches the instability check through the plain sum
+OPT_NNAN = {"fastmath": FASTMATH | {"nnan"}, "error_model": "numpy"}
+W0, W1, W7 = float(W[0]), float(W[1]), float(W[7])
+EX = E[:, 0].copy()
+EY = E[:, 1].copy()
+EZ = E[:, 2].copy()
+# the unrolled cell functions hard-code this ordering of lattice.py
+assert E.tolist() == [[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1],
+                      [0, 0, -1], [1, 1, 1], [1, 1, -1], [1, -1, 1], [1, -1, -1], [-1, 1, 1],
+                      [-1, 1, -1], [-1, -1, 1], [-1, -1, -1]]
+
+
+@njit(inline="always", **OPT)
+def _moments15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12, f13, f14):
+    """``drho, rho, ux, uy, uz, u.u`` of one cell (Eqs. 11-12) from shifted populations."""
+    drho = ((f0 + f1 + f2 + f3 + f4 + f5 + f6)
+            + (f7 + f8 + f9 + f10 + f11 + f12 + f13 + f14))
+    jx = (f1 - f2) + ((f7 + f8 + f9 + f10) - (f11 + f12 + f13 + f14))
+    jy = (f3 - f4) + ((f7 + f8 + f11 + f12) - (f9 + f10 + f13 + f14))
+    jz = (f5 - f6) + ((f7 + f9 + f11 + f13) - (f8 + f10 + f12 + f14))
+    rho = 1.0 + drho
+    inv = 1.0 / rho
+    ux, uy, uz = jx * inv, jy * inv, jz * inv
+    return drho, rho, ux, uy, uz, ux * ux + uy * uy + uz * uz
+
+
+@njit(inline="always", **OPT)
+def _pair(fq, fo, w, eu, base, rho, omega, omega_m):
+    """BGK/TRT collision of the opposite pair ``(q, -q)``, ``eu = e_q . u`` (see collide_bgk_row)."""
+    even = w * (base + 4.5 * rho * eu * eu)
+    odd = w * 3.0 * rho * eu
+    dp = omega * (even - 0.5 * (fq + fo))
+    dm = omega_m * (odd - 0.5 * (fq - fo))
+    return fq + dp + dm, fo + dp - dm
+
+
+@njit(inline="always", **OPT)
+def _bgk15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12, f13, f14, omega, omega_m):
+    """BGK/TRT collision of one cell; returns the 15 populations, rho, u and u.u."""
+    drho, rho, ux, uy, uz, u2 = _moments15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11,
+                                           f12, f13, f14)
+    base = drho - 1.5 * rho * u2
+    g0 = f0 + omega * (W0 * base - f0)
+    g1, g2 = _pair(f1, f2, W1, ux, base, rho, omega, omega_m)
+    g3, g4 = _pair(f3, f4, W1, uy, base, rho, omega, omega_m)
+    g5, g6 = _pair(f5, f6, W1, uz, base, rho, omega, omega_m)
+    g7, g14 = _pair(f7, f14, W7, ux + uy + uz, base, rho, omega, omega_m)
+    g8, g13 = _pair(f8, f13, W7, ux + uy - uz, base, rho, omega, omega_m)
+    g9, g12 = _pair(f9, f12, W7, ux - uy + uz, base, rho, omega, omega_m)
+    g10, g11 = _pair(f10, f11, W7, ux - uy - uz, base, rho, omega, omega_m)
+    return (g0, g1, g2, g3, g4, g5, g6, g7, g8, g9, g10, g11, g12, g13, g14,
+            rho, ux, uy, uz, u2)
+
+
+@njit(inline="always", **OPT)
+def _psm_pair(fq, fo, w, eu, e1, e2, base, bases, rho, oe, om, bt, b1, b2):
+    """PSM collision of the pair ``(q, -q)`` (see collide_psm_row); ``e_s = e_q . U_s``.
+
+    ``oe = (1 - B) omega``, ``om = (1 - B) omega_m``, ``bases = B drho - 3/2 rho sum_s B_s U_s^2``.
+    """
+    even = w * (base + 4.5 * rho * eu * eu)
+    odd = w * 3.0 * rho * eu
+    seven = w * (bases + 4.5 * rho * (b1 * e1 * e1 + b2 * e2 * e2))
+    sodd = w * 3.0 * rho * (b1 * e1 + b2 * e2)
+    dp = oe * (even - 0.5 * (fq + fo))
+    dm = om * (odd - 0.5 * (fq - fo))
+    gq = fq + dp + dm + bt * (fo - fq) + seven + sodd - bt * (even - odd)
+    go = fo + dp - dm + bt * (fq - fo) + seven - sodd - bt * (even + odd)
+    return gq, go
+
+
+@njit(inline="always", **OPT)
+def _psm15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12, f13, f14, omega, omega_m,
+           bt, b1, b2, v1x, v1y, v1z, v2x, v2y, v2z):
+    """Two-solid PSM collision of one cell (Eqs. 20-22); returns as :func:`_bgk15`."""
+    drho, rho, ux, uy, uz, u2 = _moments15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11,
+                                           f12, f13, f14)
+    base = drho - 1.5 * rho * u2
+    bases = bt * drho - 1.5 * rho * (b1 * (v1x * v1x + v1y * v1y + v1z * v1z)
+                                     + b2 * (v2x * v2x + v2y * v2y + v2z * v2z))
+    oe = (1.0 - bt) * omega
+    om = (1.0 - bt) * omega_m
+    # rest direction: f_-0 = f_0, so Omega^S_0 = f^eq_0(U_s) - f^eq_0(u)
+    g0 = f0 + oe * (W0 * base - f0) + W0 * bases - bt * W0 * base
+    g1, g2 = _psm_pair(f1, f2, W1, ux, v1x, v2x, base, bases, rho, oe, om, bt, b1, b2)
+    g3, g4 = _psm_pair(f3, f4, W1, uy, v1y, v2y, base, bases, rho, oe, om, bt, b1, b2)
+    g5, g6 = _psm_pair(f5, f6, W1, uz, v1z, v2z, base, bases, rho, oe, om, bt, b1, b2)
+    g7, g14 = _psm_pair(f7, f14, W7, ux + uy + uz, v1x + v1y + v1z, v2x + v2y + v2z,
+                        base, bases, rho, oe, om, bt, b1, b2)
+    g8, g13 = _psm_pair(f8, f13, W7, ux + uy - uz, v1x + v1y - v1z, v2x + v2y - v2z,
+                        base, bases, rho, oe, om, bt, b1, b2)
+    g9, g12 = _psm_pair(f9, f12, W7, ux - uy + uz, v1x - v1y + v1z, v2x - v2y + v2z,
+                        base, bases, rho, oe, om, bt, b1, b2)
+    g10, g11 = _psm_pair(f10, f11, W7, ux - uy - uz, v1x - v1y - v1z, v2x - v2y - v2z,
+                         base, bases, rho, oe, om, bt, b1, b2)
+    return (g0, g1, g2, g3, g4, g5, g6, g7, g8, g9, g10, g11, g12, g13, g14,
+            rho, ux, uy, uz, u2)
+
+
+@njit(inline="always", **OPT)
+def _store_cell(ob, x, r):
+    """Write the result tuple of a cell function to column ``x`` of the row buffer."""
+    ob[uint64(x)] = r[0]
+    ob[uint64(S + x)] = r[1]
+    ob[uint64(2 * S + x)] = r[2]
+    ob[uint64(3 * S + x)] = r[3]
+    ob[uint64(4 * S + x)] = r[4]
+    ob[uint64(5 * S + x)] = r[5]
+    ob[uint64(6 * S + x)] = r[6]
+    ob[uint64(7 * S + x)] = r[7]
+    ob[uint64(8 * S + x)] = r[8]
+    ob[uint64(9 * S + x)] = r[9]
+    ob[uint64(10 * S + x)] = r[10]
+    ob[uint64(11 * S + x)] = r[11]
+    ob[uint64(12 * S + x)] = r[12]
+    ob[uint64(13 * S + x)] = r[13]
+    ob[uint64(14 * S + x)] = r[14]
+    ob[uint64(R_RHO * S + x)] = r[15]
+    ob[uint64(R_UX * S + x)] = r[16]
+    ob[uint64(R_UY * S + x)] = r[17]
+    ob[uint64(R_UZ * S + x)] = r[18]
+    ob[uint64(R_U2 * S + x)] = r[19]
+
+
+@njit(**OPT)
+def bgk_cells(ff, offs, x0, x1, ob, omega, omega_m):
+    """BGK/TRT of local cells ``x0 <= x < x1`` of a row block; pulled ``f_q = ff[offs[q] + x]``.
+
+    ``ff`` is the flattened population array, ``offs`` (15,) int64 the per-direction offsets,
+    ``ob`` the flat (NROW * S) float64 row buffer; writes rows 0..14 and R_RHO..R_U2.
+    """
+    o0, o1, o2, o3, o4 = offs[0], offs[1], offs[2], offs[3], offs[4]
+    o5, o6, o7, o8, o9 = offs[5], offs[6], offs[7], offs[8], offs[9]
+    o10, o11, o12, o13, o14 = offs[10], offs[11], offs[12], offs[13], offs[14]
+    for x in range(x0, x1):
+        r = _bgk15(np.float64(ff[uint64(o0 + x)]), np.float64(ff[uint64(o1 + x)]),
+                   np.float64(ff[uint64(o2 + x)]), np.float64(ff[uint64(o3 + x)]),
+                   np.float64(ff[uint64(o4 + x)]), np.float64(ff[uint64(o5 + x)]),
+                   np.float64(ff[uint64(o6 + x)]), np.float64(ff[uint64(o7 + x)]),
+                   np.float64(ff[uint64(o8 + x)]), np.float64(ff[uint64(o9 + x)]),
+                   np.float64(ff[uint64(o10 + x)]), np.float64(ff[uint64(o11 + x)]),
+                   np.float64(ff[uint64(o12 + x)]), np.float64(ff[uint64(o13 + x)]),
+                   np.float64(ff[uint64(o14 + x)]), omega, omega_m)
+        _store_cell(ob, x, r)
+
+
+@njit(**OPT)
+def psm_cells(ff, offs, x0, x1, ob, omega, omega_m):
+    """As :func:`bgk_cells` with the PSM collision; reads the solid rows R_BT.. of ``ob``."""
+    o0, o1, o2, o3, o4 = offs[0], offs[1], offs[2], offs[3], offs[4]
+    o5, o6, o7, o8, o9 = offs[5], offs[6], offs[7], offs[8], offs[9]
+    o10, o11, o12, o13, o14 = offs[10], offs[11], offs[12], offs[13], offs[14]
+    for x in range(x0, x1):
+        r = _psm15(np.float64(ff[uint64(o0 + x)]), np.float64(ff[uint64(o1 + x)]),
+                   np.float64(ff[uint64(o2 + x)]), np.float64(ff[uint64(o3 + x)]),
+                   np.float64(ff[uint64(o4 + x)]), np.float64(ff[uint64(o5 + x)]),
+                   np.float64(ff[uint64(o6 + x)]), np.float64(ff[uint64(o7 + x)]),
+                   np.float64(ff[uint64(o8 + x)]), np.float64(ff[uint64(o9 + x)]),
+                   np.float64(ff[uint64(o10 + x)]), np.float64(ff[uint64(o11 + x)]),
+                   np.float64(ff[uint64(o12 + x)]), np.float64(ff[uint64(o13 + x)]),
+                   np.float64(ff[uint64(o14 + x)]), omega, omega_m,
+                   ob[uint64(R_BT * S + x)], ob[uint64(R_B1 * S + x)], ob[uint64(R_B2 * S + x)],
+                   ob[uint64(R_V1 * S + x)], ob[uint64((R_V1 + 1) * S + x)],
+                   ob[uint64((R_V1 + 2) * S + x)], ob[uint64(R_V2 * S + x)],
+                   ob[uint64((R_V2 + 1) * S + x)], ob[uint64((R_V2 + 2) * S + x)])
+        _store_cell(ob, x, r)
+
+
+@njit(**OPT)
+def row_offsets(z, y, nz, ny, nx, wrap, base):
+    """Per direction: ``wrap[q]`` flat index of the pulled source row ``(q, z-ez, y-ey, 0)``
+    (periodic) and ``base[q]`` of the destination row ``(q, z, y, 0)``."""
+    plane = ny * nx
+    vol = nz * plane
+    for q in range(Q):
+        zs = z - EZ[q]
+        if zs < 0:
+            zs += nz
+        elif zs >= nz:
+            zs -= nz
+        ys = y - EY[q]
+        if ys < 0:
+            ys += ny
+        elif ys >= ny:
+            ys -= ny
+        wrap[q] = q * vol + zs * plane + ys * nx
+        base[q] = q * vol + z * plane + y * nx
+
+
+@njit(**OPT)
+def collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, psm):
+    """Collide the cells ``xb <= x < xb + n`` (n <= S) of a row into ``ob`` (local index x - xb).
+
+    The interior takes one vectorised pass; the end cells ``x = 0`` and ``x = nx - 1``, whose
+    pulled x index wraps, one pass each.
+    """
+    lo = 1 if xb == 0 else 0
+    hi = n - 1 if xb + n == nx else n
+    for q in range(Q):
+        offs[q] = wrap[q] + xb - EX[q]
+    if psm:
+        psm_cells(ff, offs, lo, hi, ob, omega, omega_m)
+    else:
+        bgk_cells(ff, offs, lo, hi, ob, omega, omega_m)
+    for x in (0, nx - 1):
+        if xb <= x < xb + n and not lo <= x - xb < hi:
+            loc = x - xb
+            for q in range(Q):
+                offs[q] = wrap[q] + (x - EX[q] + nx) % nx - loc
+            if psm:
+                psm_cells(ff, offs, loc, loc + 1, ob, omega, omega_m)
+            else:
+                bgk_cells(ff, offs, loc, loc + 1, ob, omega, omega_m)
+
+
+@njit(**OPT)
+def store_block(ob, gg, base, xb, n):
+    """``g[q, z, y, xb + x] = ob[q * S + x]``: one plain copy loop per direction."""
+    for q in range(Q):
+        b = base[q] + xb
+        o = q * S
+        for x in range(n):
+            gg[uint64(b + x)] = ob[uint64(o + x)]
+
+
+@njit(**OPT_NNAN)
+def _minmax_block(ob, n, st):
+    rmin = st[0]
+    u2max = st[1]
+    for x in range(n):
+        rmin = min(rmin, ob[uint64(R_RHO * S + x)])
+        u2max = max(u2max, ob[uint64(R_U2 * S + x)])
+    st[0] = rmin
+    st[1] = u2max
+
+
+@njit(**OPT)
+def stats_block(ob, n, st):
+    """Fold ``min rho``, ``max u.u`` and the NaN-propagating ``sum (rho - 1 + u.u)`` into ``st``.
+
+    The min/max loop is compiled with ``nnan`` (so it vectorises); a NaN or inf anywhere
+    still makes the sum non-finite, which is what the instability check tests first.
+    """
+    _minmax_block(ob, n, st)
+    s = 0.0
+    for x in range(n):
+        s += (ob[uint64(R_RHO * S + x)] - 1.0) + ob[uint64(R_U2 * S + x)]
+    st[2] += s
+
+
+@njit(**OPT)
+def block_has_solid(epsf, e0, vol, n):
+    """Whether any cell ``epsf[e0 + x]`` or ``epsf[vol + e0 + x]``, ``0 <= x < n``, is covered."""
+    s = np.float32(0.0)
+    for x in range(n):
+        s += epsf[uint64(e0 + x)] + epsf[uint64(vol + e0 + x)]
+    return s > 0.0
+
+
+@njit(inline="always", **OPT)
+def _solid_point(p, x, y, z, centres, vels, omegas, period, iperiod):
+    """Minimum-image ``r`` from particle ``p`` to the cell and the solid velocity there."""
+    rx = x - centres[p, 0]
+    ry = y - centres[p, 1]
+    rz = z - centres[p, 2]
+    rx -= period[0] * np.rint(rx * iperiod[0])
+    ry -= period[1] * np.rint(ry * iperiod[1])
+    rz -= period[2] * np.rint(rz * iperiod[2])
+    vx = vels[p, 0] + omegas[p, 1] * rz - omegas[p, 2] * ry
+    vy = vels[p, 1] + omegas[p, 2] * rx - omegas[p, 0] * rz
+    vz = vels[p, 2] + omegas[p, 0] * ry - omegas[p, 1] * rx
+    return rx, ry, rz, vx, vy, vz
+
+
+@njit(**OPT)
+def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, period, iperiod,
+                ob):
+    """PSM weights and solid velocities of cells ``xb + x`` (``0 <= x < n``) into ``ob``.
+
+    Same quantities as :func:`solid_row`, branch-free: an empty slot (``eps = 0``, any id) gets
+    weight 0 and the velocity of particle ``max(id, 0)``. ``iperiod`` is ``1/period`` (0 where
+    not periodic).
+    """
+    for x in range(n):
+        e1 = np.float64(epsf[uint64(e0 + x)])
+        e2 = np.float64(epsf[uint64(vol + e0 + x)])
+        et = e1 + e2
+        bt = et * tm / ((1.0 - et) + tm)
+        sc = bt / max(et, 1e-30)
+        p1 = max(idsf[uint64(e0 + x)], 0)
+        p2 = max(idsf[uint64(vol + e0 + x)], 0)
+        _, _, _, v1x, v1y, v1z = _solid_point(p1, xb + x, y, z, centres, vels, omegas, period,
+                                              iperiod)
+        _, _, _, v2x, v2y, v2z = _solid_point(p2, xb + x, y, z, centres, vels, omegas, period,
+                                              iperiod)
+        ob[uint64(R_BT * S + x)] = bt
+        ob[uint64(R_B1 * S + x)] = e1 * sc
+        ob[uint64(R_B2 * S + x)] = e2 * sc
+        ob[uint64(R_V1 * S + x)] = v1x
+        ob[uint64((R_V1 + 1) * S + x)] = v1y
+        ob[uint64((R_V1 + 2) * S + x)] = v1z
+        ob[uint64(R_V2 * S + x)] = v2x
+        ob[uint64((R_V2 + 1) * S + x)] = v2y
+        ob[uint64((R_V2 + 2) * S + x)] = v2z
+
+
+@njit(**OPT)
+def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, vels, omegas, period, iperiod,
+                acc, chunk):
+    """Eqs. (23)-(24) of local cells ``x0 <= x < x1`` into ``acc[chunk]`` (as :func:`solid_row`).
+
+    Reads the pre-collision moments and the slot weights of ``ob``.
+    """
+    for x in range(x0, x1):
+        for s in range(2):
+            b = ob[uint64((R_B1 + 4 * s) * S + x)]
+            if b > 0.0:
+                p = idsf[uint64(s * vol + e0 + x)]
+                rx, ry, rz, vx, vy, vz = _solid_point(p, xb + x, y, z, centres, vels, omegas,
+                                                      period, iperiod)
+                br = b * ob[uint64(R_RHO * S + x)]
+                fx = br * (ob[uint64(R_UX * S + x)] - vx)
+                fy = br * (ob[uint64(R_UY * S + x)] - vy)
+                fz = br * (ob[uint64(R_UZ * S + x)] - vz)
+                acc[chunk, p, 0] += fx
+                acc[chunk, p, 1] += fy
+                acc[chunk, p, 2] += fz
+                acc[chunk, p, 3] += ry * fz - rz * fy
+                acc[chunk, p, 4] += rz * fx - rx * fz
+                acc[chunk, p, 5] += rx * fy - ry * fx

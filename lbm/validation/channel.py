@@ -53,7 +53,7 @@ def run_poiseuille(reduced=False, tau=0.8, heights=(8, 16, 32)):
     errors = []
     steps = []
     for h in heights:
-        e, s = poiseuille_error(h, tau)
+        e, s = poiseuille_error(h, tau, efolds=6.0 if reduced else 9.0)
         errors.append(e)
         steps.append(s)
     order = -np.polyfit(np.log(heights), np.log(errors), 1)[0]
@@ -67,9 +67,13 @@ def run_poiseuille(reduced=False, tau=0.8, heights=(8, 16, 32)):
                  "l2_errors": errors, "l2_error_32": e32, "steps": steps})
 
 
-def run_couette(reduced=False, tau=1.0, height=16, u_wall_lu=0.01):
-    """Plane Couette flow from rest: linear profile to 1e-6 of the wall speed."""
+def run_couette(reduced=False, tau=1.0, height=None, u_wall_lu=0.01):
+    """Plane Couette flow from rest: linear profile to 1e-6 of the wall speed.
+
+    ``height`` defaults to 16 cells (8 when reduced).
+    """
     reduced = reduced_from_env(reduced)
+    height = height or (8 if reduced else 16)
     units = UnitConverter.from_tau(dx=DX, nu=NU, rho=RHO, tau=tau)
     uw = units.velocity_to_si(u_wall_lu)
     units, solver, y = _channel(height, tau, sliding_u_si=uw)

@@ -1,0 +1,57 @@
+"""Pure logic of the coupling: the DEM/LBM time-step plan (Section 2.3) and Skempton's B."""
+
+import math
+
+import numpy as np
+import pytest
+
+from coupler.coupling import TimeStepPlan
+from coupler.skempton import lattice_fluid_fraction, skempton_b, slab_porosity
+
+
+@pytest.mark.parametrize("lbm_dt, dem_max, substeps", [
+    (2.25e-9, 1.17e-8, 1),      # Table 1 at tau = 1: the LBM step is the smaller one
+    (1.0e-7, 1.0e-8, 10),       # exact multiple
+    (1.0e-7, 0.3e-7, 4),        # 3.33 -> 4 substeps
+])
+def test_time_step_plan_uses_integer_substeps_not_above_safe_step(lbm_dt, dem_max, substeps):
+    plan = TimeStepPlan.plan(lbm_dt, dem_max)
+    assert plan.substeps == substeps
+    assert plan.dem_dt <= dem_max * (1 + 1e-12)
+    assert math.isclose(plan.dem_dt * plan.substeps, lbm_dt, rel_tol=1e-15)
+
+
+def test_time_step_plan_rejects_non_positive_steps():
+    with pytest.raises(ValueError, match="positive"):
+        TimeStepPlan.plan(0.0, 1e-8)
+
+
+def test_skempton_b_matches_paper_table2_theory_column():
+    """The paper's theory column (Table 2) is Skempton's B with n = 0.15 and one C_s.
+
+    Inverting each row for C_s gives 6.0e-5 to 7.2e-5 1/Pa (the first row is 0.998 only
+    to its 3 digits); C_s = 6.3e-5 1/Pa reproduces all five rows within 1e-3, about the
+    paper's rounding."""
+    c_s = 6.3e-5
+    paper = {9.65e-7: 0.998, 2.70e-6: 0.994, 7.39e-6: 0.982, 1.50e-5: 0.965, 2.40e-5: 0.946}
+    for beta, b in paper.items():
+        assert skempton_b(0.15, beta, c_s) == pytest.approx(b, abs=1e-3)
+
+
+def test_skempton_b_tends_to_one_for_incompressible_fluid():
+    assert skempton_b(0.3, 1e-15, 1e-4) == pytest.approx(1.0, abs=1e-10)
+
+
+def test_slab_porosity_of_one_sphere_in_its_cube():
+    """A sphere of radius a in a cube of side 2a leaves 1 - pi/6 of it to the fluid."""
+    a = 1e-6
+    assert slab_porosity(np.array([a]), (2 * a) ** 2, 2 * a) == pytest.approx(1 - np.pi / 6)
+
+
+def test_lattice_fluid_fraction_counts_cells_by_their_density_change():
+    """Half the cells covered; covered cells compress half as much -> fraction 0.75."""
+    before = np.ones((2, 2, 2))
+    solid = np.zeros((2, 2, 2))
+    solid[0] = 1.0
+    after = before + np.where(solid > 0, 0.5e-3, 1e-3)
+    assert lattice_fluid_fraction(before, after, solid) == pytest.approx(0.75)

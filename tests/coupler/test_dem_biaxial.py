@@ -1,0 +1,79 @@
+"""Biaxial tests with real LIGGGHTS (64-particle specimen, 2 % axial strain): the
+constant-area rule, the drained servo, the reported inertial number, the HDF5 layout, the
+figures and the VTK output."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coupler.output import read_result
+
+
+def test_cv_keeps_the_area_constant_within_1e_4(sheared_cv):
+    _, summary = sheared_cv
+    assert summary["axial_strain"] >= 0.02
+    assert summary["area_change_rel"] < 1e-4
+    series = read_result(summary["output"]).timeseries
+    assert np.max(np.abs(series["area_change_rel"])) < 1e-4
+
+
+def test_cv_shearing_builds_deviatoric_stress(sheared_cv):
+    _, summary = sheared_cv
+    assert summary["q_final"] > 2 * summary["q_initial"]
+
+
+def test_inertial_number_is_reported_and_near_the_target(sheared_cv):
+    config, summary = sheared_cv
+    # V_N is set for I = 1e-3 at the initial p'; p' changes while shearing
+    assert summary["inertial_number"] == pytest.approx(config.biaxial.inertial_number, rel=0.5)
+    series = read_result(summary["output"]).timeseries
+    assert np.all(np.isfinite(series["inertial_number"][1:]))
+
+
+def test_result_file_layout_is_readable(sheared_cv):
+    config, summary = sheared_cv
+    result = read_result(summary["output"])
+    assert (result.attrs["kind"], result.attrs["mode"]) == ("biaxial", "cv")
+    columns = {"time", "axial_strain", "volumetric_strain", "p", "q", "ratio", "wall_p",
+               "stress_agreement_rel", "coordination", "inertial_number", "position_left",
+               "force_top", "stress_right", "external_force_left"}
+    assert columns <= set(result.timeseries)
+    lengths = {len(v) for v in result.timeseries.values()}
+    assert len(lengths) == 1 and lengths.pop() > 5
+    strains = [s["axial_strain"] for s in result.snapshots]
+    assert len(strains) == len(config.biaxial.snapshot_strains)
+    n = config.specimen.n_particles
+    assert all(s["stress"].shape == (n, 2, 2) for s in result.snapshots)
+
+
+def test_figures_and_vtk_files_are_written(sheared_cv):
+    config, summary = sheared_cv
+    names = {p.split("/")[-1] for p in summary["figures"]}
+    for stem in ("stress_path", "stress_ratio", "velocity", "particle_stress"):
+        assert any(stem in name for name in names), stem
+    vtk = sorted((config.run.path / "vtk_cv").glob("*.vtk"))
+    assert len(vtk) == len(config.biaxial.snapshot_strains)
+    assert vtk[0].read_text().startswith("# vtk DataFile Version 3.0")
+
+
+def test_plot_result_redraws_from_the_hdf5(sheared_cv):
+    from coupler.plots import plot_result
+
+    _, summary = sheared_cv
+    paths = plot_result(summary["output"])
+    assert paths and all(p.stat().st_size > 0 for p in paths)
+
+
+def test_drained_side_platens_hold_the_confining_stress(prepared):
+    from coupler.biaxial import run_biaxial
+
+    config, _ = prepared
+    summary = run_biaxial(config, "drained")
+    series = read_result(summary["output"]).timeseries
+    side = 0.5 * (series["stress_left"] + series["stress_right"])
+    # servo on the side platens; shearing at I = 1e-3 leaves a dynamic error: 10 % on the
+    # mean over the run, and the volume changes (dilation or contraction)
+    assert np.mean(side[1:]) == pytest.approx(config.specimen.confining_stress, rel=0.1)
+    assert summary["q_final"] > 0
+    assert np.max(np.abs(series["volumetric_strain"])) > 1e-4

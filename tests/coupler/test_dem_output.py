@@ -1,0 +1,53 @@
+"""Result files and VTK output (pure): time series are flushed row by row, new columns are
+NaN-padded, a reopened file continues after a checkpoint, VTK files are well formed."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coupler.config import config_from_dict
+from coupler.output import ResultFile, read_result, reopen_result
+from coupler.vtk import write_particles_vtk
+
+
+def test_time_series_accept_new_columns_padded_with_nan(tmp_path):
+    path = tmp_path / "r.h5"
+    with ResultFile(path, "biaxial", config_from_dict({}), mode="cv") as h5:
+        h5.append({"time": 0.0, "p": 1.0})
+        h5.append({"time": 1.0, "p": 2.0, "pore_pressure": 5.0})
+    series = read_result(path).timeseries
+    np.testing.assert_array_equal(series["p"], [1.0, 2.0])
+    assert np.isnan(series["pore_pressure"][0]) and series["pore_pressure"][1] == 5.0
+
+
+def test_rows_are_readable_while_the_file_is_still_open(tmp_path):
+    path = tmp_path / "r.h5"
+    h5 = ResultFile(path, "biaxial", config_from_dict({}))
+    h5.append({"time": 0.0})
+    h5.append({"time": 1.0})
+    assert len(read_result(path).timeseries["time"]) == 2  # flushed: a killed run keeps it
+    h5.close()
+
+
+def test_reopened_file_continues_after_the_checkpointed_rows(tmp_path):
+    path = tmp_path / "r.h5"
+    with ResultFile(path, "biaxial", config_from_dict({}), mode="coupled") as h5:
+        for t in range(5):
+            h5.append({"time": float(t)})
+    with reopen_result(path, rows=3) as h5:
+        h5.append({"time": 10.0})
+    result = read_result(path)
+    np.testing.assert_array_equal(result.timeseries["time"], [0.0, 1.0, 2.0, 10.0])
+    assert result.attrs["mode"] == "coupled"
+
+
+def test_vtk_file_lists_every_particle_with_its_data(tmp_path):
+    n = 3
+    particles = {"positions": np.arange(9.0).reshape(n, 3), "radii": np.ones(n),
+                 "ids": np.arange(1, n + 1), "velocities": np.zeros((n, 3)),
+                 "stress": np.tile(np.eye(2), (n, 1, 1))}
+    text = write_particles_vtk(tmp_path / "p.vtk", particles).read_text()
+    assert text.startswith("# vtk DataFile Version 3.0")
+    for header in (f"POINTS {n} double", f"POINT_DATA {n}", "VECTORS velocity double",
+                   "TENSORS stress double", "SCALARS radius double 1"):
+        assert header in text

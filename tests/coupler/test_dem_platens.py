@@ -1,0 +1,46 @@
+"""Platen control with real LIGGGHTS: a stress-controlled platen follows a target changed
+while running, and an external (fluid) force is added to the particles' force."""
+
+from __future__ import annotations
+
+import pytest
+
+from coupler.platens import NAMES
+from coupler.prepare import equilibrate, load_specimen, open_dem_run
+
+
+@pytest.fixture()
+def dem_run(prepared):
+    config, _ = prepared
+    packing, restart, _ = load_specimen(config)
+    run = open_dem_run(config, config.run.path / "platen_test.log", packing, restart=restart)
+    run.set_damping(True)
+    yield config, run
+    run.close()
+
+
+def test_stress_platens_follow_a_target_changed_while_running(dem_run):
+    config, run = dem_run
+    sigma = config.specimen.confining_stress
+    run.platens.set_stress(NAMES, sigma)
+    run.platens.advance(config.biaxial.control_steps)
+    run.platens.set_stress(NAMES, 1.2 * sigma)
+    row = equilibrate(run, "target +20 %")
+    assert row["equilibrium"] == 1.0
+    for name in NAMES:  # the equilibrium criterion: every platen within 1 %
+        assert run.platens.stress(name) == pytest.approx(1.2 * sigma, rel=0.01)
+
+
+def test_external_force_is_added_to_the_particle_force(dem_run):
+    config, run = dem_run
+    sigma = config.specimen.confining_stress
+    platens = run.platens
+    run.platens.set_stress(NAMES, sigma)
+    # an external compressive force carrying half of the target on every platen (as a pore
+    # fluid would): the particles must carry the other half
+    half = {n: 0.5 * sigma * platens.contact_length(n) * platens.thickness for n in NAMES}
+    platens.set_external_forces(half)
+    equilibrate(run, "half external")
+    for name in NAMES:
+        assert platens.stress(name, include_external=True) == pytest.approx(sigma, rel=0.02)
+        assert platens.stress(name) == pytest.approx(0.5 * sigma, rel=0.05)

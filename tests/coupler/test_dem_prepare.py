@@ -1,0 +1,52 @@
+"""Specimen preparation with real LIGGGHTS (64 particles): static equilibrium under the
+confining stress, contact stress = wall stress, and a specimen file with C_s."""
+
+from __future__ import annotations
+
+import h5py
+import numpy as np
+import pytest
+
+from coupler.output import read_result
+from coupler.specimen import area_porosity
+
+
+def test_preparation_reaches_static_equilibrium_under_the_confining_stress(prepared):
+    config, summary = prepared
+    s = config.specimen
+    assert summary["equilibrium"]
+    # the criterion of coupler.prepare: max unbalanced force / mean contact force < 1e-3,
+    # kinetic / elastic energy < 1e-4, every platen within 1 % of sigma_c
+    assert summary["unbalanced_force_ratio"] < s.force_ratio_tolerance == 1e-3
+    assert summary["kinetic_ratio"] < s.kinetic_ratio_tolerance == 1e-4
+    assert summary["wall_p"] == pytest.approx(s.confining_stress, rel=s.stress_tolerance)
+
+
+def test_contact_stress_agrees_with_wall_stress_within_2_percent(prepared):
+    _, summary = prepared
+    # Eq. 10 from contact forces vs platen force / (length x L_z); both normal components
+    assert summary["stress_agreement_rel"] < 0.02
+    assert summary["p_final"] == pytest.approx(summary["wall_p"], rel=0.02)
+
+
+def test_overlaps_are_small_at_the_default_confining_stress(prepared):
+    _, summary = prepared
+    assert 1e-3 < summary["overlap_rel"] < 2e-2  # mean overlap / mean diameter
+
+
+def test_specimen_file_holds_particles_walls_porosity_and_compressibility(prepared):
+    config, summary = prepared
+    result = read_result(summary["output"])
+    n = config.specimen.n_particles
+    assert result.attrs["kind"] == "specimen"
+    assert result.particles["positions"].shape == (n, 3)
+    assert result.particles["stress"].shape == (n, 2, 2)
+    x0, x1, y0, y1 = result.walls
+    porosity = area_porosity(result.particles["radii"], (x1 - x0) * (y1 - y0))
+    assert result.attrs["porosity"] == pytest.approx(porosity, rel=1e-12)
+    assert 0.0 < result.attrs["porosity"] < 0.3
+    # drained compressibility of the skeleton, positive: the specimen shrinks under +5 %
+    assert result.attrs["compressibility_drained"] > 0
+    assert (config.run.path / str(result.attrs["restart"])).is_file()
+    with h5py.File(summary["output"]) as h5:
+        assert np.all(np.diff(h5["particles/ids"][...]) == 1)  # rows sorted by atom ID

@@ -1,0 +1,51 @@
+"""Specimen geometry (pure): loose placement is overlap-free and reproducible, sizes stay in
+range, and the 2D porosity is 1 - sum(pi r^2) / A."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coupler.config import config_from_dict
+from coupler.specimen import MIN_MESH_SPAN, area_porosity, domain_for, loose_packing, min_gap
+
+
+def _spec(**changes):
+    return config_from_dict({"specimen": {"n_particles": 200, **changes}}).specimen
+
+
+def test_loose_packing_has_no_overlap_with_spheres_or_walls():
+    packing = loose_packing(_spec(), seed=3)
+    assert min_gap(packing) > 0.0
+
+
+def test_loose_packing_is_reproducible_with_the_seed():
+    a, b, c = (loose_packing(_spec(), seed) for seed in (5, 5, 6))
+    np.testing.assert_array_equal(a.positions, b.positions)
+    np.testing.assert_array_equal(a.radii, b.radii)
+    assert not np.array_equal(a.radii, c.radii)
+
+
+@pytest.mark.parametrize("distribution", ["uniform_diameter", "uniform_volume"])
+def test_diameters_stay_between_min_and_max(distribution):
+    spec = _spec(distribution=distribution)
+    d = 2 * loose_packing(spec, seed=1).radii
+    assert d.min() >= spec.min_diameter and d.max() <= spec.max_diameter
+
+
+def test_centres_lie_in_the_mid_plane_of_the_slab():
+    packing = loose_packing(_spec(), seed=1)
+    np.testing.assert_allclose(packing.positions[:, 2], packing.thickness / 2)
+    assert packing.thickness > 2 * packing.radii.max()  # no contact with a periodic image
+
+
+def test_area_porosity_of_four_discs_in_a_square():
+    # four discs of radius 1 in a 4 x 4 square: porosity 1 - 4 pi / 16
+    assert area_porosity(np.ones(4), 16.0) == pytest.approx(1 - np.pi / 4, rel=1e-14)
+
+
+def test_domain_holds_platens_long_enough_for_liggghts_mesh_check():
+    packing = loose_packing(_spec(n_particles=20), seed=1)
+    domain = domain_for(packing)
+    assert domain.platen_length >= MIN_MESH_SPAN
+    assert domain.hi[0] - domain.lo[0] > domain.platen_length

@@ -1,0 +1,76 @@
+"""Stress measures (pure, analytic cases): Eqs. 9-10 against wall forces, Eqs. 27-28,
+the inertial number and the shear-band field."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from coupler.stress import (
+    Contacts,
+    average_stress,
+    deviatoric_strain_rate_grid,
+    inertial_number,
+    p_q,
+    particle_stresses,
+    platen_velocity_for,
+    principal,
+)
+
+
+def _two_spheres_between_walls(force: float):
+    """Two unit-radius spheres side by side in x, squeezed by walls at x = 0 and x = 4 with
+    force ``force``; everything in equilibrium."""
+    pos = np.array([[1.0, 1.0, 0.0], [3.0, 1.0, 0.0]])
+    radii = np.ones(2)
+    contacts = Contacts(
+        pair_index=np.array([[0, 1]]), pair_force=np.array([[-force, 0.0]]),
+        pair_point=np.array([[2.0, 1.0]]),
+        wall_index=np.array([0, 1]), wall_force=np.array([[force, 0.0], [-force, 0.0]]),
+        wall_point=np.array([[0.0, 1.0], [4.0, 1.0]]), wall_platen=np.array([0, 1]))
+    return pos, radii, contacts
+
+
+def test_average_contact_stress_equals_wall_force_over_area():
+    force, height, thickness = 3.0, 2.0, 2.5
+    pos, radii, contacts = _two_spheres_between_walls(force)
+    sigma = average_stress(particle_stresses(pos, radii, contacts), radii,
+                           volume=4.0 * height * thickness)
+    # wall stress: F / (height x thickness), compression positive; nothing in y
+    assert sigma[0, 0] == pytest.approx(force / (height * thickness), rel=1e-14)
+    assert abs(sigma[1, 1]) < 1e-14 and abs(sigma[0, 1]) < 1e-14
+
+
+def test_particle_stress_of_a_squeezed_sphere_is_compressive():
+    pos, radii, contacts = _two_spheres_between_walls(1.0)
+    sigma_p = particle_stresses(pos, radii, contacts)
+    # two opposite forces 1 N at 1 m from the centre: sigma_xx = 2 / (4/3 pi)
+    np.testing.assert_allclose(sigma_p[:, 0, 0], 2.0 / (4.0 / 3.0 * np.pi), rtol=1e-14)
+
+
+def test_principal_stresses_p_and_q_of_a_rotated_tensor():
+    s1, s2, angle = 5.0, 1.0, 0.3
+    rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    tensor = rot @ np.diag([s1, s2]) @ rot.T
+    values, theta = principal(tensor)
+    np.testing.assert_allclose(values, [s1, s2], rtol=1e-14)
+    assert theta == pytest.approx(angle, rel=1e-12)
+    p, q = p_q(tensor)
+    assert (p, q) == (pytest.approx(3.0), pytest.approx(2.0))
+
+
+def test_platen_velocity_gives_the_requested_inertial_number():
+    d, rho, p, height, target = 1.0e-6, 2650.0, 50.0, 1.0e-4, 1e-3
+    v = platen_velocity_for(target, d, rho, p, height)
+    shear_rate = 4.0 * v / height  # constant area: eps_yy = 2 V/H = -eps_xx
+    assert inertial_number(shear_rate, d, rho, p) == pytest.approx(target, rel=1e-12)
+
+
+def test_deviatoric_strain_rate_of_simple_shear_is_the_shear_rate():
+    rng = np.random.default_rng(0)
+    pos = rng.uniform(0.0, 1.0, size=(4000, 2))
+    rate = 2.5
+    vel = np.stack([rate * pos[:, 1], np.zeros(len(pos))], axis=1)
+    _, _, field = deviatoric_strain_rate_grid(pos, vel, (0.0, 1.0, 0.0, 1.0), cell=0.1)
+    # interior cells (edges use one-sided differences of bin means); binning noise ~5 %
+    np.testing.assert_allclose(field[2:-2, 2:-2], rate, rtol=0.1)

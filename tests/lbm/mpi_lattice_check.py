@@ -1,0 +1,212 @@
+"""Decomposed lattice == serial lattice: run under ``mpirun -np R python mpi_lattice_check.py``.
+
+Every case runs the same lattice with :class:`lbm.parallel.ParallelFluid` on all ranks and with
+:class:`lbm.solver.FluidSolver` on rank 0, then compares on rank 0 the gathered populations,
+the global mass and momentum and the particle forces/torques. Rank 0 prints one JSON object
+(``{"ok": ..., "cases": [...]}``) and every rank exits 1 if any bound is broken.
+
+Cases (32 x 32 x 8 by default, 200 steps, perturbed Taylor-Green-like density and velocity
+with all three velocity components non-zero):
+
+* ``fluid``: BGK fp64, no particles. Bound: bit-identical populations.
+
+Mass: relative difference < 1e-13; momentum: difference < 1e-11 of ``sum |rho u|`` (the
+global sums are taken in a different order: naive summation error ~ N eps).
+* ``psm``: BGK fp64 with five moving, spinning spheres (radius 3-4.5 cells) straddling the
+  block faces, the periodic y and x boundaries, and one block corner; centres are exact
+  binary fractions, so every shifted coordinate is exact. Bound: bit-identical populations;
+  forces/torques within 1e-13 of the largest (summation order only).
+  With x decomposed (``--dims 2x2``) the bound is 1e-13 of the largest population instead:
+  see :func:`split_row_report` (measured ~3e-15, all in fluid cells of rows cut by an x face).
+* ``psm_generic``: TRT fp32 storage, body force, the same spheres moved by irrational
+  fractions of a cell. Bound: populations within 1e-12 (absolute, shifted populations are
+  ~1e-2), forces within 1e-11 relative; the measured values are printed.
+"""
+
+import argparse
+import json
+import sys
+
+import numpy as np
+from mpi4py import MPI
+
+from lbm.parallel import ParallelFluid
+from lbm.solver import FluidSolver
+from lbm.units import UnitConverter
+
+DX = 2.0**-20          # a power of two: SI <-> lattice positions convert exactly
+UNITS = UnitConverter.from_tau(dx=DX, nu=1.0e-6, rho=1000.0, tau=0.8)
+
+# sphere centres in cell coordinates (x, y, z) and radii (cells), for a 32 x 32 x 8 lattice
+SPHERES = np.array([
+    [10.25, 15.75, 3.5, 4.0],    # straddles y = 16 (2 and 4 ranks)
+    [24.5, 0.375, 5.25, 3.5],    # straddles the periodic y boundary
+    [15.875, 24.125, 1.0, 4.5],  # straddles x = 16 and y = 24: a block corner for 2 x 2
+    [0.625, 8.5, 6.75, 3.0],     # straddles the periodic x boundary and y = 8 (4 ranks)
+    [5.0, 28.0, 4.0, 3.25],      # inside one block
+])
+
+
+def initial_fields(shape, seed=3):
+    """Perturbed Taylor-Green density (lattice) and velocity (SI), global ``[z, y, x]``."""
+    nx, ny, nz = shape
+    z, y, x = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
+    kx, ky, kz = 2 * np.pi * x / nx, 2 * np.pi * y / ny, 2 * np.pi * z / nz
+    u0 = 0.02
+    rng = np.random.default_rng(seed)
+    vel = np.stack([u0 * np.sin(kx) * np.cos(ky) * np.cos(kz),
+                    -u0 * np.cos(kx) * np.sin(ky) * np.cos(kz),
+                    0.3 * u0 * np.sin(kz + kx)], axis=-1)
+    vel += 1e-3 * rng.standard_normal(vel.shape)
+    rho = 1.0 + 0.01 * np.cos(kx) * np.cos(ky) + 1e-3 * rng.standard_normal(rho_shape(shape))
+    return rho, UNITS.velocity_to_si(vel)
+
+
+def rho_shape(shape):
+    return (shape[2], shape[1], shape[0])
+
+
+def particles(shape, generic):
+    """SI (positions, velocities, omegas, radii) of :data:`SPHERES` scaled to ``shape``."""
+    scale = np.array([shape[0] / 32.0, shape[1] / 32.0, shape[2] / 8.0])
+    cells = SPHERES[:, :3] * scale
+    if generic:
+        cells = cells + np.array([1 / 3, np.sqrt(2) - 1, 1 / 7])
+    rng = np.random.default_rng(7)
+    n = len(cells)
+    vel_lu = 5e-3 * rng.standard_normal((n, 3))
+    om_lu = 1e-3 * rng.standard_normal((n, 3))
+    return ((cells + 0.5) * DX, UNITS.velocity_to_si(vel_lu),
+            UNITS.angular_velocity_to_si(om_lu), SPHERES[:, 3] * DX)
+
+
+def split_row_report(par, ser, diff):
+    """Where decomposed and serial populations differ when x is decomposed.
+
+    The serial kernel takes the PSM collision for a whole row (z, y) as soon as one cell of
+    the row is solid, and the plain BGK collision otherwise; for a fluid cell both give the
+    same value up to fast-math reassociation (1 ulp). An x face cuts rows, so a fluid cell
+    whose serial row has a solid but whose local part of the row (ghosts included) has none
+    takes the BGK path in the decomposed run: counted in ``differing_cells_in_split_rows``.
+    """
+    from lbm.parallel import block_range
+    nx = par.shape[0]
+    px = par.dims[0]
+    solid = ser._eps.sum(axis=0) > 0                    # (nz, ny, nx)
+    row_has = solid.any(axis=2)                         # (nz, ny)
+    bad = np.argwhere(diff.max(axis=0) > 0)             # (k, 3) z, y, x
+    split = 0
+    for z, y, x in bad:
+        for b in range(px):
+            x0, x1 = block_range(nx, px, b)
+            if x0 <= x < x1:
+                cols = np.arange(x0 - 1, x1 + 1) % nx
+                if row_has[z, y] and not solid[z, y, cols].any():
+                    split += 1
+    return {"differing_cells": int(len(bad)), "differing_cells_in_split_rows": split,
+            "differing_cells_solid": int(solid[tuple(bad.T)].sum()) if len(bad) else 0}
+
+
+def momentum_l1(ser):
+    """sum over cells of |rho u| (per component, max): the scale of the summation error."""
+    rho = ser.density_lu()
+    u = ser.units.velocity_to_lu(ser.velocity_si())
+    return float(np.abs(rho[..., None] * u).sum(axis=(0, 1, 2)).max())
+
+
+def run_case(comm, name, shape, steps, dims, precision, collision, spheres, generic, body):
+    rank = comm.Get_rank()
+    rho, vel = initial_fields(shape)
+    par = ParallelFluid(shape, UNITS, comm=comm, dims=dims, precision=precision,
+                        collision=collision, walls=False)
+    par.set_equilibrium(rho, vel)
+    ser = None
+    if rank == 0:
+        ser = FluidSolver(shape, UNITS, precision=precision, collision=collision, walls=False)
+        ser.set_equilibrium(rho, vel)
+    if spheres:
+        p = particles(shape, generic)
+        par.set_particles(*p)
+        if ser is not None:
+            ser.set_particles(*p)
+    if body:
+        fb = UNITS.force_to_si(np.array([2e-6, -1e-6, 5e-7])) / DX**3
+        par.set_body_force(fb)
+        if ser is not None:
+            ser.set_body_force(fb)
+    par.step(steps)
+    mass = par.fluid_mass_lu()
+    mom = par.fluid_momentum_lu()
+    f_par = par.gather_populations()
+    out = None
+    if rank == 0:
+        ser.step(steps)
+        f_ser = ser._f
+        diff = np.abs(f_par.astype(np.float64) - f_ser.astype(np.float64))
+        out = {"case": name, "ranks": comm.Get_size(), "dims": list(par.dims),
+               "shape": list(shape), "steps": steps, "precision": precision,
+               "collision": collision, "spheres": bool(spheres), "generic": bool(generic),
+               "populations_bitwise_equal": bool(np.array_equal(f_par, f_ser)),
+               "populations_max_abs_diff": float(diff.max()),
+               "populations_max_abs": float(np.abs(f_ser).max()),
+               "mass_rel_diff": abs(mass - ser.fluid_mass_lu()) / ser.fluid_mass_lu(),
+               "momentum_abs_diff": float(np.abs(mom - ser.fluid_momentum_lu()).max()),
+               "momentum_l1_lu": momentum_l1(ser),
+               "halo_bytes_per_step_rank0": par.halo_bytes_per_step()}
+        if spheres and par.dims[0] > 1:
+            out.update(split_row_report(par, ser, diff))
+        if spheres:
+            fs = ser._particle_force
+            fp = par.particle_forces_lu()
+            scale = np.abs(fs).max(axis=0)
+            out["force_max_abs_lu"] = float(scale[:3].max())
+            out["force_rel_diff"] = float(np.abs(fp[:, :3] - fs[:, :3]).max() / scale[:3].max())
+            out["torque_rel_diff"] = float(np.abs(fp[:, 3:] - fs[:, 3:]).max() / scale[3:].max())
+            # the SI accessors agree with the lattice sums on every rank
+            assert np.allclose(par.particle_forces_si(), ser.particle_forces_si(),
+                               rtol=1e-10, atol=0)
+        bound = {"fluid": 0.0, "psm": 0.0, "psm_generic": 1e-12}[name]
+        if spheres and par.dims[0] > 1:
+            bound = max(bound, 1e-13 * out["populations_max_abs"])
+        ok = (out["populations_max_abs_diff"] <= bound
+              and out["mass_rel_diff"] < 1e-13
+              and out["momentum_abs_diff"] <= 1e-11 * out["momentum_l1_lu"])
+        if spheres:
+            fb_ = 1e-13 if not generic else 1e-11
+            ok = ok and out["force_rel_diff"] < fb_ and out["torque_rel_diff"] < fb_
+        out["bound_populations_abs"] = bound
+        out["ok"] = bool(ok)
+    return out
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser()
+    p.add_argument("--shape", default="32x32x8")
+    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--dims", default=None,
+                   help="comma list of PXxPY decompositions to run in turn (default: y only)")
+    p.add_argument("--cases", default="fluid,psm,psm_generic")
+    args = p.parse_args(argv)
+    comm = MPI.COMM_WORLD
+    shape = tuple(int(v) for v in args.shape.split("x"))
+    all_dims = ([tuple(int(v) for v in d.split("x")) for d in args.dims.split(",")]
+                if args.dims else [None])
+    spec = {"fluid": ("fp64", "bgk", False, False, False),
+            "psm": ("fp64", "bgk", True, False, False),
+            "psm_generic": ("fp32", "trt", True, True, True)}
+    results = []
+    for dims in all_dims:
+        for name in args.cases.split(","):
+            prec, coll, spheres, generic, body = spec[name]
+            results.append(run_case(comm, name, shape, args.steps, dims, prec, coll, spheres,
+                                    generic, body))
+    ok = True
+    if comm.Get_rank() == 0:
+        ok = all(r["ok"] for r in results)
+        print(json.dumps({"ok": ok, "cases": results}), flush=True)
+    ok = comm.bcast(ok, root=0)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

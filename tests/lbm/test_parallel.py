@@ -1,0 +1,70 @@
+"""The lattice decomposed over MPI ranks (lbm.parallel) equals the serial lattice.
+
+Launches ``mpirun`` on ``tests/lbm/mpi_lattice_check.py`` (32 x 32 x 8, 200 steps, perturbed
+Taylor-Green flow; five PSM spheres straddling block faces, the periodic boundaries and a
+block corner). Bounds, checked by the script on rank 0 (see its docstring):
+
+* populations bit-identical with y-only decompositions (every owned cell does the serial
+  arithmetic), fluid only or with spheres, fp64 BGK and fp32 TRT + body force;
+* with x decomposed too (2 x 2) and spheres: within 1e-13 of the largest population (fluid
+  cells of rows cut by an x face take the kernel's BGK row path instead of the PSM one, a
+  1-ulp fast-math difference; measured ~3e-15 relative); fluid only: bit-identical;
+* particle forces and torques within 1e-13 (exact centres) / 1e-11 (generic centres) of the
+  largest, global mass within 1e-13 relative, momentum within 1e-11 of sum |rho u|.
+
+Timing (warm numba cache, loaded 2-core machine): about 8 s for 2 ranks, 15-20 s for 4.
+"""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+SCRIPT = Path(__file__).with_name("mpi_lattice_check.py")
+MPIRUN = shutil.which("mpirun")
+
+
+def _launch(ranks, *args, timeout=150):
+    cmd = [MPIRUN]
+    if hasattr(os, "geteuid") and os.geteuid() == 0:
+        cmd.append("--allow-run-as-root")
+    cmd += ["--oversubscribe", "-np", str(ranks), sys.executable, str(SCRIPT), *args]
+    env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1",
+               OMPI_MCA_rmaps_base_oversubscribe="1",
+               PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
+                          timeout=timeout)
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
+    assert lines, f"no report from {' '.join(cmd)} (exit {proc.returncode}):\n" \
+                  f"{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    report = json.loads(lines[-1])
+    bad = [c for c in report["cases"] if not c["ok"]]
+    assert not bad and proc.returncode == 0, json.dumps(bad or report, indent=1)
+    return report
+
+
+pytestmark = [pytest.mark.mpi,
+              pytest.mark.skipif(MPIRUN is None, reason="mpirun not found on PATH "
+                                 "(install Open MPI to run the decomposition tests)")]
+
+
+def test_two_ranks_along_y_are_bit_identical_to_serial():
+    report = _launch(2)
+    for case in report["cases"]:
+        assert case["dims"] == [1, 2]
+        assert case["populations_bitwise_equal"], case
+
+
+def test_four_ranks_along_y_and_two_by_two_match_serial():
+    report = _launch(4, "--dims", "1x4,2x2", "--cases", "fluid,psm,psm_generic")
+    for case in report["cases"]:
+        if case["dims"] == [1, 4] or not case["spheres"]:
+            assert case["populations_bitwise_equal"], case
+        else:   # x cut: 1-ulp row-path differences only, never in solid cells
+            assert case["differing_cells_in_split_rows"] == case["differing_cells"], case
+            assert case["differing_cells_solid"] == 0, case
