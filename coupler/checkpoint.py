@@ -28,7 +28,7 @@ from coupler.platens import NAMES, Platens
 
 DEM_FILE = "dem.restart"
 STATE_FILE = "state.h5"
-_PLATEN_FIELDS = ("position", "speed", "target_stress", "external_force", "force")
+_PLATEN_FIELDS = ("position", "speed", "target_stress", "external_force", "force", "integral")
 
 
 def checkpoint_dir(output: Path) -> Path:
@@ -84,3 +84,4 @@ def restore_platens(platens: Platens, attrs: dict) -> None:
     platens.width0 = float(attrs["width0"])
     platens.height0 = float(attrs["height0"])
     platens.area0 = float(attrs["area0"])
+    platens.send_velocities()

@@ -123,9 +123,11 @@ def open_coupled_run(config: Config, log_path: Path, *, compressibility: float |
     dem = open_dem_run(config, log_path, packing, restart=restart)
     dem.lmp.timestep = plan.dem_dt
     dem.lmp.enable_hydrodynamics()
-    # LIGGGHTS reports platen forces only after a step: one DEM step with the platens at
-    # rest, so the first control sees the particles' real force (not zero).
-    dem.platens.advance(1, control=False)
+    if lattice_state is None:
+        # LIGGGHTS reports platen forces only after a step: one DEM step with the platens
+        # at rest, so the first control sees the particles' real force (not zero). A
+        # restart takes the forces from the checkpoint instead.
+        dem.platens.advance(1, control=False)
     solver = make_solver(config, units, shape, origin)
     u0 = config.coupling.initial_pore_pressure
     if lattice_state is None:

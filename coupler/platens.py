@@ -235,17 +235,22 @@ class Platens:
             for p in self.platens.values():
                 if p.mode == "area":
                     p.speed = side
-                velocity = [0.0, 0.0, 0.0]
-                velocity[p.axis] = p.inward * p.speed
-                if velocity != self._wall_velocity.get(p.name):
-                    self.lmp.move_wall(p.name, velocity)
-                    self._wall_velocity[p.name] = velocity
+            self.send_velocities()
         start = time.perf_counter()
         self.lmp.run(steps)
         self.liggghts_seconds += time.perf_counter() - start
         self.steps += steps
         self.time += interval
         self.read()
+
+    def send_velocities(self) -> None:
+        """Tell LIGGGHTS every platen's current speed (only those that changed)."""
+        for p in self.platens.values():
+            velocity = [0.0, 0.0, 0.0]
+            velocity[p.axis] = p.inward * p.speed
+            if velocity != self._wall_velocity.get(p.name):
+                self.lmp.move_wall(p.name, velocity)
+                self._wall_velocity[p.name] = velocity
 
     def read(self) -> None:
         """Update positions (displacement of the moved reference point since the first read)

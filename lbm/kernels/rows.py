@@ -258,7 +258,7 @@ R_BT, R_B1, R_V1, R_B2, R_V2 = 20, 21, 22, 25, 26  # R_V1/R_V2: x, y, z in three
 NROW = 29
 OPT = {"fastmath": FASTMATH, "error_model": "numpy"}
 #: only for the min/max statistics: NaN reaches the instability check through the plain sum
-OPT_NNAN = {"fastmath": FASTMATH | {"nnan"}, "error_model": "numpy"}
+OPT_NNAN = {"fastmath": True, "error_model": "numpy"}
 W0, W1, W7 = float(W[0]), float(W[1]), float(W[7])
 EX = E[:, 0].copy()
 EY = E[:, 1].copy()
@@ -487,8 +487,10 @@ def _minmax_block(ob, n, st):
     rmin = st[0]
     u2max = st[1]
     for x in range(n):
-        rmin = min(rmin, ob[uint64(R_RHO * S + x)])
-        u2max = max(u2max, ob[uint64(R_U2 * S + x)])
+        r = ob[uint64(R_RHO * S + x)]
+        u2 = ob[uint64(R_U2 * S + x)]
+        rmin = r if r < rmin else rmin  # not min(): numba's min() tests for NaN explicitly
+        u2max = u2 if u2 > u2max else u2max
     st[0] = rmin
     st[1] = u2max
 
@@ -536,9 +538,9 @@ def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, per
                 ob):
     """PSM weights and solid velocities of cells ``xb + x`` (``0 <= x < n``) into ``ob``.
 
-    Same quantities as :func:`solid_row`, branch-free: an empty slot (``eps = 0``, any id) gets
-    weight 0 and the velocity of particle ``max(id, 0)``. ``iperiod`` is ``1/period`` (0 where
-    not periodic).
+    Same quantities as :func:`solid_row`; an empty slot (``eps = 0``) gets weight and velocity
+    0. The particle data are gathered per cell, so this loop stays scalar and may branch.
+    ``iperiod`` is ``1/period`` (0 where not periodic).
     """
     for x in range(n):
         e1 = np.float64(epsf[uint64(e0 + x)])
@@ -546,12 +548,13 @@ def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, per
         et = e1 + e2
         bt = et * tm / ((1.0 - et) + tm)
         sc = bt / max(et, 1e-30)
-        p1 = max(idsf[uint64(e0 + x)], 0)
-        p2 = max(idsf[uint64(vol + e0 + x)], 0)
-        _, _, _, v1x, v1y, v1z = _solid_point(p1, xb + x, y, z, centres, vels, omegas, period,
-                                              iperiod)
-        _, _, _, v2x, v2y, v2z = _solid_point(p2, xb + x, y, z, centres, vels, omegas, period,
-                                              iperiod)
+        v1x = v1y = v1z = v2x = v2y = v2z = 0.0
+        if e1 > 0.0:
+            _, _, _, v1x, v1y, v1z = _solid_point(idsf[uint64(e0 + x)], xb + x, y, z, centres,
+                                                  vels, omegas, period, iperiod)
+            if e2 > 0.0:
+                _, _, _, v2x, v2y, v2z = _solid_point(idsf[uint64(vol + e0 + x)], xb + x, y, z,
+                                                      centres, vels, omegas, period, iperiod)
         ob[uint64(R_BT * S + x)] = bt
         ob[uint64(R_B1 * S + x)] = e1 * sc
         ob[uint64(R_B2 * S + x)] = e2 * sc
@@ -568,22 +571,43 @@ def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, vels, omegas, peri
                 acc, chunk):
     """Eqs. (23)-(24) of local cells ``x0 <= x < x1`` into ``acc[chunk]`` (as :func:`solid_row`).
 
-    Reads the pre-collision moments and the slot weights of ``ob``.
+    Reads the pre-collision moments and the slot weights of ``ob``. Consecutive cells of the
+    same particle are summed in registers first (one ``acc`` update per run of cells).
     """
-    for x in range(x0, x1):
-        for s in range(2):
+    for s in range(2):
+        p = -1
+        sx = sy = sz = tx = ty = tz = 0.0
+        for x in range(x0, x1):
             b = ob[uint64((R_B1 + 4 * s) * S + x)]
             if b > 0.0:
-                p = idsf[uint64(s * vol + e0 + x)]
-                rx, ry, rz, vx, vy, vz = _solid_point(p, xb + x, y, z, centres, vels, omegas,
+                q = idsf[uint64(s * vol + e0 + x)]
+                if q != p:
+                    if p >= 0:
+                        _add6(acc, chunk, p, sx, sy, sz, tx, ty, tz)
+                    p = q
+                    sx = sy = sz = tx = ty = tz = 0.0
+                rx, ry, rz, vx, vy, vz = _solid_point(q, xb + x, y, z, centres, vels, omegas,
                                                       period, iperiod)
                 br = b * ob[uint64(R_RHO * S + x)]
                 fx = br * (ob[uint64(R_UX * S + x)] - vx)
                 fy = br * (ob[uint64(R_UY * S + x)] - vy)
                 fz = br * (ob[uint64(R_UZ * S + x)] - vz)
-                acc[chunk, p, 0] += fx
-                acc[chunk, p, 1] += fy
-                acc[chunk, p, 2] += fz
-                acc[chunk, p, 3] += ry * fz - rz * fy
-                acc[chunk, p, 4] += rz * fx - rx * fz
-                acc[chunk, p, 5] += rx * fy - ry * fx
+                sx += fx
+                sy += fy
+                sz += fz
+                tx += ry * fz - rz * fy
+                ty += rz * fx - rx * fz
+                tz += rx * fy - ry * fx
+        if p >= 0:
+            _add6(acc, chunk, p, sx, sy, sz, tx, ty, tz)
+
+
+@njit(inline="always", **OPT)
+def _add6(acc, chunk, p, sx, sy, sz, tx, ty, tz):
+    a = acc[chunk, p]
+    a[0] += sx
+    a[1] += sy
+    a[2] += sz
+    a[3] += tx
+    a[4] += ty
+    a[5] += tz

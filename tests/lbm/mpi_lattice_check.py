@@ -114,7 +114,8 @@ def momentum_l1(ser):
     return float(np.abs(rho[..., None] * u).sum(axis=(0, 1, 2)).max())
 
 
-def run_case(comm, name, shape, steps, dims, precision, collision, spheres, generic, body):
+def run_case(comm, name, shape, steps, dims, precision, collision, spheres, generic, body,
+             origin=False):
     rank = comm.Get_rank()
     rho, vel = initial_fields(shape)
     par = ParallelFluid(shape, UNITS, comm=comm, dims=dims, precision=precision,
@@ -153,7 +154,7 @@ def run_case(comm, name, shape, steps, dims, precision, collision, spheres, gene
                "momentum_abs_diff": float(np.abs(mom - ser.fluid_momentum_lu()).max()),
                "momentum_l1_lu": momentum_l1(ser),
                "halo_bytes_per_step_rank0": par.halo_bytes_per_step()}
-        if spheres and par.dims[0] > 1:
+        if origin:
             out.update(split_row_report(par, ser, diff))
         if spheres:
             fs = ser._particle_force
@@ -198,8 +199,17 @@ def main(argv=None):
     for dims in all_dims:
         for name in args.cases.split(","):
             prec, coll, spheres, generic, body = spec[name]
-            results.append(run_case(comm, name, shape, args.steps, dims, prec, coll, spheres,
-                                    generic, body))
+            res = run_case(comm, name, shape, args.steps, dims, prec, coll, spheres, generic,
+                           body)
+            if spheres and dims is not None and dims[0] > 1:
+                # where do the differences come from? after one step, before they spread
+                first = run_case(comm, name, shape, 1, dims, prec, coll, spheres, generic,
+                                 body, origin=True)
+                if res is not None:
+                    res["first_step"] = {k: v for k, v in first.items()
+                                         if k.startswith("differing") or k.endswith("diff")}
+                    res["ok"] = res["ok"] and first["ok"]
+            results.append(res)
     ok = True
     if comm.Get_rank() == 0:
         ok = all(r["ok"] for r in results)

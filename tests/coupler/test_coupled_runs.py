@@ -1,0 +1,104 @@
+"""Coupled DEM-LBM runs with the real LIGGGHTS and lattice, on the 64-particle specimen of
+``conftest.py`` (fixture ``prepared``).
+
+Reduced sizes for CI: one compressibility for the B-value test and a few tenths of a
+percent of axial strain for the undrained test; what is checked does not depend on size.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import h5py
+import numpy as np
+import pytest
+
+from coupler.config import config_from_dict
+
+pytestmark = pytest.mark.slow
+
+
+def coupled_config(base, **changes):
+    """The prepared specimen's config with ``[fluid]``/``[coupling]``/``[biaxial]`` changes."""
+    data = {
+        "run": {"output_dir": base.run.output_dir, "seed": base.run.seed},
+        "specimen": {"n_particles": base.specimen.n_particles},
+        "fluid": {"compressibility": 2.4e-5},
+        "coupling": {"bvalue_max_time": 2.5e-5, "checkpoint_interval": 100},
+        "biaxial": {"axial_strain_final": 0.002, "snapshot_strains": [0.0],
+                    "sample_strain": 5e-4, "inertial_number": 1e-2},
+    }
+    for name, table in changes.items():
+        data[name] = {**data.get(name, {}), **table}
+    return config_from_dict(data)
+
+
+def test_bvalue_matches_skempton_with_the_lattice_fluid_fraction(prepared):
+    """B within 5% of Skempton's B counting the fluid the lattice really holds.
+
+    5% is the issue's target; measured here 1-2% (the remaining gap is the servo's
+    residual error and the steady-state tolerance, 1% of d sigma)."""
+    from coupler.bvalue import run_bvalue_sweep
+
+    config = coupled_config(prepared[0])
+    summary = run_bvalue_sweep(config, [2.4e-5])
+    row = summary["results"][0]
+    assert row["steady"]
+    assert row["B"] == pytest.approx(row["B_theory_lattice"], rel=0.05)
+    assert row["B"] < row["B_theory_2d"]          # the paper's gap, explained
+    assert abs(row["fluid_mass_change_rel"]) < 1e-9
+
+
+def test_undrained_biaxial_conserves_fluid_mass_and_raises_pore_pressure(prepared):
+    """Mass between the platens conserved to round-off (the undrained constraint), the
+    pore pressure responds, and the summary holds the keys of issues 4 and 5."""
+    from coupler.undrained import run_undrained_biaxial
+
+    config = coupled_config(prepared[0])
+    s = run_undrained_biaxial(config)
+    assert abs(s["fluid_mass_change_rel"]) < 1e-9
+    assert s["axial_strain"] >= 0.002
+    assert abs(s["pore_pressure_final"]) > 0.01 * config.specimen.confining_stress
+    for key in ("mode", "particles", "porosity", "area_change_rel", "p_final", "q_final",
+                "stress_agreement_rel", "inertial_number", "wall_clock_s", "output", "beta",
+                "B", "pore_pressure_initial", "pore_pressure_final", "lbm_steps",
+                "step_time_split"):
+        assert key in s
+    with h5py.File(s["output"], "r") as h5:
+        ts = h5["timeseries"]
+        assert len(ts["pore_pressure"]) == len(ts["axial_strain"]) >= 4
+        assert "fluid" in h5 and len(h5["fluid"]) == 1
+
+
+def test_restarted_coupled_run_matches_the_uninterrupted_one(prepared, tmp_path):
+    """Kill-and-restart: a run stopped after its checkpoint and continued with --restart
+    ends where the uninterrupted run ends.
+
+    Tolerance 1e-3 relative on p', q and the pore pressure. The lattice and the platen
+    controller restart bit for bit; LIGGGHTS restarts from its restart file with the
+    platens re-created, so their contact history and the neighbour order are rebuilt.
+    Measured: the pore pressure and p' agree to 1e-6, q to 2e-4 after 100 steps (from
+    the particle-platen contacts). Not bit-identical; this bound is what is claimed."""
+    from coupler.undrained import run_undrained_biaxial
+
+    base = prepared[0]
+    whole = coupled_config(base, run={"output_dir": str(tmp_path / "whole")})
+    cut = coupled_config(base, run={"output_dir": str(tmp_path / "cut")},
+                         biaxial={"axial_strain_final": 0.0015})
+    for cfg in (whole, cut):
+        _copy_specimen(base, cfg)
+    reference = run_undrained_biaxial(whole)
+    run_undrained_biaxial(cut)          # stops after its first checkpoint (step 100)
+    resumed = run_undrained_biaxial(dataclasses.replace(cut, biaxial=whole.biaxial),
+                                    restart=True)
+    assert resumed["lbm_steps"] == reference["lbm_steps"]
+    for key in ("p_final", "q_final", "pore_pressure_final"):
+        assert resumed[key] == pytest.approx(reference[key], rel=1e-3, abs=1e-9)
+
+
+def _copy_specimen(base, config):
+    import shutil
+
+    config.run.path.mkdir(parents=True, exist_ok=True)
+    for name in ("specimen.h5", "specimen.restart"):
+        shutil.copy(base.run.path / name, config.run.path / name)
