@@ -14,8 +14,11 @@ parameters, which are stated as assumptions)::
 
 ``t_cell`` is the kernel seconds per cell update at the largest measured rank count (memory
 bandwidth per rank shrinks as ranks share a socket, so the value at more ranks per node is
-the honest one), ``B_halo`` the measured halo bytes / halo seconds (on one node: shared
-memory plus packing), or ``--network-gb-s`` for ranks on different nodes. The model is
+the honest one). ``B_halo``: on one node the measured halo bytes / seconds of 10 isolated
+exchanges (all ranks start together after a barrier: pack + shared-memory transfer +
+unpack, no load imbalance; ``halo_gb_s``), between nodes ``--network-gb-s`` (assumed).
+Inside a step, ``halo_wait`` also contains the time a rank waits for a slower neighbour
+(``halo_gb_s_in_step`` is therefore a lower bound only). The model is
 evaluated for a fixed block per rank (weak) and for the paper's 825 x 825 x 13 lattice cut
 along y (strong projection).
 
@@ -112,6 +115,14 @@ def _worker(args) -> int:
         if best is None or wall < best[0]:
             best = (wall, split)
     wall, split = best
+    # the exchange alone, every rank starting together: its cost without load imbalance
+    iso = 0.0
+    for _ in range(10):
+        comm.Barrier()
+        t0 = time.perf_counter()
+        fluid.exchange()
+        iso += time.perf_counter() - t0
+    iso = comm.allreduce(iso / 10, op=MPI.MAX)
     splits = comm.gather(split, root=0)
     local_cells = comm.gather(int(np.prod(fluid.local_shape)), root=0)
     owned_cells = comm.gather(int(np.prod(fluid.owned)) * shape[2], root=0)
@@ -131,11 +142,13 @@ def _worker(args) -> int:
                "local_cells_with_ghosts": local_cells, "owned_cells": owned_cells,
                "halo_bytes_per_step_per_rank": halo_bytes,
                "kernel_seconds_per_cell": float(np.mean(
-                   [s["kernel"] / c for s, c in zip(splits, local_cells)])),
+                   [s["kernel"] / c for s, c in zip(splits, local_cells, strict=True)])),
                "loadavg": list(os.getloadavg())}
         h = out["seconds_per_step_by_phase_mean"]["halo"]
         out["halo_fraction_of_step"] = h / out["seconds_per_step"]
-        out["halo_gb_s"] = (float(np.mean(halo_bytes)) / h / 1e9) if h > 0 else None
+        out["halo_gb_s_in_step"] = (float(np.mean(halo_bytes)) / h / 1e9) if h > 0 else None
+        out["halo_isolated_s"] = iso if ranks > 1 else 0.0
+        out["halo_gb_s"] = (float(max(halo_bytes)) / iso / 1e9) if ranks > 1 else None
         print("SCALING_JSON " + json.dumps(out), flush=True)
     return 0
 
@@ -157,6 +170,9 @@ def _launch(ranks, args) -> dict:
     threads = str(args.threads)
     env = dict(os.environ, NUMBA_NUM_THREADS=threads, OMP_NUM_THREADS=threads,
                OMPI_MCA_rmaps_base_oversubscribe="1",
+               # yield instead of busy-polling in Waitall/Allreduce: on a shared or
+               # oversubscribed node a spinning rank steals the core of a working one
+               OMPI_MCA_mpi_yield_when_idle=os.environ.get("OMPI_MCA_mpi_yield_when_idle", "1"),
                PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
     for line in proc.stdout.splitlines():
@@ -203,23 +219,35 @@ def model(runs, args) -> dict:
     weak = []
     for p in (1, 2, 4, 8, 16, 64, 256):
         comp, comm = t_step(block, (1, p), net_bw)
-        weak.append({"ranks": p, "block": list(block), "compute_s": comp, "halo_s": comm,
-                     "efficiency": comp / (comp + comm)})
+        comp_n, comm_n = t_step(block, (1, p), node_bw) if node_bw else (comp, None)
+        weak.append({"ranks": p, "block": list(block), "compute_s": comp,
+                     "halo_s_network": comm, "efficiency_network": comp / (comp + comm),
+                     "halo_s_node": comm_n,
+                     "efficiency_node": None if comm_n is None else comp / (comp + comm_n)})
     strong = []
     px_, py_, pz_ = PAPER_SHAPE
     base = t_cell * px_ * py_ * pz_
     for p in (1, 2, 4, 8, 16, 32, 64, 103):
         local = (px_, -(-py_ // p), pz_)
         comp, comm = t_step(local, (1, p), net_bw)
-        strong.append({"ranks": p, "rows_per_rank": local[1], "compute_s": comp,
-                       "halo_s": comm, "speedup": base / (comp + comm),
-                       "efficiency": base / (comp + comm) / p})
+        row = {"ranks": p, "rows_per_rank": local[1], "compute_s": comp,
+               "halo_s_network": comm, "speedup_network": base / (comp + comm),
+               "efficiency_network": base / (comp + comm) / p}
+        if node_bw:
+            _, comm_n = t_step(local, (1, p), node_bw)
+            row.update(halo_s_node=comm_n, speedup_node=base / (comp + comm_n),
+                       efficiency_node=base / (comp + comm_n) / p)
+        strong.append(row)
     return {"t_cell_s": t_cell, "t_cell_from_ranks": last["ranks"],
             "node_halo_gb_s_measured": None if node_bw is None else node_bw / 1e9,
             "network_gb_s_assumed": args.network_gb_s, "latency_us_assumed": args.latency_us,
             "formula": "T = t_cell * N_local + halo_bytes / B + 4 * latency; halo_bytes = "
                        "2 faces * 5 populations * nz * nx_local * item per decomposed axis",
             "weak_fixed_block_y": weak, "strong_paper_825x825x13_y": strong,
+            "halo_note": "_network: assumed network bandwidth only; _node: the measured "
+                         "isolated exchange bandwidth (pack + shared-memory copy + unpack, "
+                         "on this loaded machine), a pessimistic bound that includes the "
+                         "packing cost every rank pays whatever the network",
             "caveat": "t_cell is per rank at the measured ranks per node; more ranks per node "
                       "share the memory bandwidth (the kernel is bandwidth bound), so t_cell "
                       "must be re-measured with a full node before trusting the projection"}

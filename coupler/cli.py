@@ -147,7 +147,8 @@ def _compressibility_list(text: str) -> list[float]:
         values = [float(v) for v in text.split(",") if v.strip()]
     except ValueError as err:
         raise argparse.ArgumentTypeError(
-            f"--compressibility expects comma-separated numbers in 1/Pa, e.g. 9.65e-7,2.7e-6 ({err})"
+            "--compressibility expects comma-separated numbers in 1/Pa, "
+            f"e.g. 9.65e-7,2.7e-6 ({err})"
         ) from err
     if not values or any(v <= 0 for v in values):
         raise argparse.ArgumentTypeError("--compressibility values must be positive (1/Pa)")
@@ -188,7 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bvalue", help="Skempton B-value test of the saturated specimen")
     p.add_argument("config")
     p.add_argument("--compressibility", type=_compressibility_list, default=None,
-                   help="comma-separated fluid compressibilities in 1/Pa (default: the paper's five)")
+                   help="comma-separated fluid compressibilities, 1/Pa (default: Table 2)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_bvalue)
 

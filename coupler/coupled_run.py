@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from coupler.checkpoint import DEM_FILE, read_checkpoint, restore_platens, write_checkpoint
-from coupler.config import Config
+from coupler.config import Config, ConfigError
 from coupler.coupling import CoupledStepper, TimeStepPlan
 from coupler.fluid import (
     check_parameters,
@@ -111,6 +111,12 @@ def open_coupled_run(config: Config, log_path: Path, *, compressibility: float |
     plan = TimeStepPlan.plan(units.dt, config.timestep)
     check_parameters(config, units, plan.dem_dt, max_solid_speed)
     packing, restart, _ = load_specimen(config)
+    if not math.isclose(packing.thickness, config.specimen.thickness, rel_tol=1e-9):
+        raise ConfigError(
+            f"[specimen] thickness_factor: the prepared specimen's slab is "
+            f"{packing.thickness:.6e} m thick, the configuration's {config.specimen.thickness:.6e}"
+            " m (a whole number of [fluid] dx); re-run 'demlbm prepare' with this "
+            "configuration")
     progress, lattice_state, platen_attrs = {}, None, None
     if checkpoint is not None:
         lattice_state, platen_attrs, progress = read_checkpoint(checkpoint)

@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+
 class CoupledInstability(RuntimeError):
     """The DEM side of a coupled run became unphysical; the message names step and fix."""
 

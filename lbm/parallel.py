@@ -30,6 +30,11 @@ One step
 
 Every owned cell does exactly the arithmetic of the serial solver, so the fluid is
 bit-identical to :class:`lbm.solver.FluidSolver` (measured: ``tests/lbm/test_parallel.py``).
+One exception, with particles and x decomposed: the kernel collides a whole row (z, y) with
+the PSM formula as soon as one of its cells is solid, and fluid cells give the BGK value only
+up to fast-math reassociation (1 ulp). An x face cuts rows, so a fluid cell whose serial row
+holds a solid but whose local part of the row does not takes the BGK path here (measured
+1.3e-17 absolute, 3e-15 of the largest population, after 200 steps on 2 x 2 ranks).
 
 Particles (PSM)
 ---------------
@@ -38,12 +43,13 @@ anyway). A rank maps the periodic images of the particles that reach its block *
 its ghost layers*, in local coordinates (``centre - block offset``, no minimum image on
 decomposed axes: each image carries its own centre, so torque arms are exact). Forces are
 summed only over the rank's owned cells (the kernel's ``force_box``), image sums are
-folded back into their particle, and one ``Allreduce`` gives every rank the full force and
-torque: a particle straddling a face gets every cell once, never twice. The reduction order
-differs from the serial one, so forces agree to round-off (~1e-15 relative), not bitwise.
-With particle positions that are not exact binary fractions, the local centre
-``c - offset`` may round differently from the serial minimum image, which changes the solid
-velocity in the last bit: then the fluid near particles agrees to ~1e-16, not bitwise.
+folded back into their particle, and one ``Allreduce`` (when the forces are read, so a
+collective call) gives every rank the full force and torque: a particle straddling a face
+gets every cell once, never twice. The reduction order differs from the serial one, so
+forces agree to round-off (measured <= 2.4e-15 of the largest), not bitwise. With particle
+positions that are not exact binary fractions, ``centre - offset`` may round differently
+from the serial minimum image and change a solid velocity in the last bit (the test's
+generic-position case, fp32 storage, still came out bit-identical).
 
 Not implemented
 ---------------
@@ -257,7 +263,7 @@ class ParallelFluid:
                 -1: (CROSS_MINUS[axis], 1, m + 1, lower, upper)}
         t0 = time.perf_counter()
         reqs = []
-        for sign, (qs, _, _, _, src) in plan.items():
+        for sign, (_, _, _, _, src) in plan.items():
             reqs.append(self.comm.Irecv(self._buf[axis, sign][1], source=src,
                                         tag=_TAG[axis, sign]))
         for sign, (qs, layer, _, dest, _) in plan.items():
@@ -351,6 +357,8 @@ class ParallelFluid:
         self._radii = np.ascontiguousarray(np.asarray(radii, float).reshape(n)[src])
         self._acc = np.zeros((min(self.shape[2], FORCE_CHUNKS), len(src), 6))
         self._particle_force = np.zeros((n, 6))
+        self._partial_force = self._particle_force
+        self._forces_reduced = True
         periodic = np.array([not self.ghost[0], not self.ghost[1], True])
         map_spheres(self._centres, self._radii, periodic, self._eps, self._ids)
 
@@ -387,7 +395,7 @@ class ParallelFluid:
             t1 = time.perf_counter()
             ts["kernel"] += t1 - t0
             if self.n_particles:
-                self._reduce_forces()
+                self._fold_forces()
             t2 = time.perf_counter()
             ts["forces"] += t2 - t1
             self.step_count += 1
@@ -395,13 +403,25 @@ class ParallelFluid:
                 self._check()
             ts["check"] += time.perf_counter() - t2
 
-    def _reduce_forces(self):
-        """Fold the image sums into their particles and sum over the ranks (one Allreduce)."""
-        from mpi4py import MPI
+    def _fold_forces(self):
+        """Fold this rank's image sums into its particles; the sum over ranks is taken when
+        the forces are read (:meth:`_reduced_forces`), so steps without a read need no
+        collective call."""
         part = np.zeros((self.n_particles, 6))
         np.add.at(part, self._src, self._acc.sum(axis=0))
-        self.comm.Allreduce(MPI.IN_PLACE, part, op=MPI.SUM)
-        self._particle_force = part
+        self._partial_force = part
+        self._forces_reduced = False
+
+    def _reduced_forces(self):
+        """(N, 6) full force/torque of the last step: one ``Allreduce`` (collective)."""
+        if not self._forces_reduced:
+            from mpi4py import MPI
+            t0 = time.perf_counter()
+            self.comm.Allreduce(MPI.IN_PLACE, self._partial_force, op=MPI.SUM)
+            self._particle_force = self._partial_force
+            self._forces_reduced = True
+            self.time_split["forces"] += time.perf_counter() - t0
+        return self._particle_force
 
     def _check(self):
         """Global instability check; every rank raises if any rank's statistics are bad."""
@@ -422,15 +442,15 @@ class ParallelFluid:
     # ---- results --------------------------------------------------------------------------
     def particle_forces_si(self):
         """(N, 3) N: full hydrodynamic force on each particle, last step (all ranks)."""
-        return self.units.force_to_si(self._particle_force[:, :3].copy())
+        return self.units.force_to_si(self._reduced_forces()[:, :3].copy())
 
     def particle_torques_si(self):
         """(N, 3) N m: full hydrodynamic torque on each particle, last step (all ranks)."""
-        return self.units.torque_to_si(self._particle_force[:, 3:].copy())
+        return self.units.torque_to_si(self._reduced_forces()[:, 3:].copy())
 
     def particle_forces_lu(self):
-        """(N, 6) lattice force and torque (what the kernel sums), last step."""
-        return self._particle_force.copy()
+        """(N, 6) lattice force and torque (what the kernel sums), last step (collective)."""
+        return self._reduced_forces().copy()
 
     def _owned_moments(self):
         rho, u = moments(self._f, self._body_force)

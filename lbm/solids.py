@@ -28,9 +28,18 @@ _HALF_DIAG = 0.5 * math.sqrt(3.0)
 _MIN_NORMAL = 1e-3  # the volume is even in each normal component, so the error is O(1e-6)
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(inline="always")
+def _cube3(t):
+    m = max(t, 0.0)
+    return m * m * m
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def cube_fraction_below_plane(nx, ny, nz, s):
-    """Volume of the unit cube centred at 0 on the side ``n . p <= s`` (|n| = 1)."""
+    """Volume of the unit cube centred at 0 on the side ``n . p <= s`` (|n| = 1).
+
+    Inclusion-exclusion over the 8 cube corners, unrolled and branch-free.
+    """
     a1 = max(abs(nx), _MIN_NORMAL)
     a2 = max(abs(ny), _MIN_NORMAL)
     a3 = max(abs(nz), _MIN_NORMAL)
@@ -39,17 +48,13 @@ def cube_fraction_below_plane(nx, ny, nz, s):
         return 0.0
     if b >= a1 + a2 + a3:
         return 1.0
-    total = 0.0
-    for v in range(8):
-        i, j, k = v & 1, (v >> 1) & 1, (v >> 2) & 1
-        t = b - (i * a1 + j * a2 + k * a3)
-        if t > 0.0:
-            sign = 1.0 - 2.0 * ((i + j + k) & 1)
-            total += sign * t * t * t
+    total = ((_cube3(b) - _cube3(b - a1) - _cube3(b - a2) - _cube3(b - a3))
+             + (_cube3(b - a1 - a2) + _cube3(b - a1 - a3) + _cube3(b - a2 - a3))
+             - _cube3(b - a1 - a2 - a3))
     return min(1.0, max(0.0, total / (6.0 * a1 * a2 * a3)))
 
 
-@njit(cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def cell_fraction(dx, dy, dz, radius):
     """Covering fraction of the cell whose centre is at ``(dx, dy, dz)`` from the sphere centre."""
     d = math.sqrt(dx * dx + dy * dy + dz * dz)
@@ -63,18 +68,71 @@ def cell_fraction(dx, dy, dz, radius):
 
 @njit(cache=True)
 def _insert(eps, ids, z, y, x, e, p):
-    """Keep the two largest fractions of a cell."""
+    """Keep the two largest fractions of a cell; returns whether slot 2 is now used."""
     if e > eps[0, z, y, x]:
         eps[1, z, y, x] = eps[0, z, y, x]
         ids[1, z, y, x] = ids[0, z, y, x]
         eps[0, z, y, x] = e
         ids[0, z, y, x] = p
-    elif e > eps[1, z, y, x]:
+        return eps[1, z, y, x] > 0.0
+    if e > eps[1, z, y, x]:
         eps[1, z, y, x] = e
         ids[1, z, y, x] = p
+        return True
+    return False
 
 
-@njit(parallel=True, cache=True, fastmath=FASTMATH)
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _row_fractions(dy, dz, r, cx, xlo, m, out):
+    """``out[i] = cell_fraction(xlo + i - cx, dy, dz, r)`` for ``i < m``: the same formula,
+    written branch-free (selects instead of ``if``, no ``min``/``max`` calls) so it vectorises.
+    """
+    dyz2 = dy * dy + dz * dz
+    ay, az = abs(dy), abs(dz)
+    for i in range(m):
+        ddx = xlo + i - cx
+        d = math.sqrt(ddx * ddx + dyz2)
+        dd = d if d > 1e-12 else 1e-12
+        inv = 1.0 / dd
+        a1 = abs(ddx) * inv
+        a2 = ay * inv
+        a3 = az * inv
+        a1 = a1 if a1 > _MIN_NORMAL else _MIN_NORMAL
+        a2 = a2 if a2 > _MIN_NORMAL else _MIN_NORMAL
+        a3 = a3 if a3 > _MIN_NORMAL else _MIN_NORMAL
+        asum = a1 + a2 + a3
+        b = (r - dd - inv / 12.0) + 0.5 * asum
+        total = ((_cube3(b) - _cube3(b - a1) - _cube3(b - a2) - _cube3(b - a3))
+                 + (_cube3(b - a1 - a2) + _cube3(b - a1 - a3) + _cube3(b - a2 - a3))
+                 - _cube3(b - a1 - a2 - a3))
+        v = total / (6.0 * a1 * a2 * a3)
+        v = v if v < 1.0 else 1.0
+        v = v if v > 0.0 else 0.0
+        v = 1.0 if b >= asum else v
+        v = 0.0 if b <= 0.0 else v
+        v = 1.0 if d <= r - _HALF_DIAG else v
+        v = 0.0 if d >= r + _HALF_DIAG else v
+        out[i] = v
+
+
+@njit(cache=True, error_model="numpy")
+def _insert_row(eps, ids, z, y, xlo, m, nx, xperiodic, frac, p):
+    """Insert the fractions ``frac[:m]`` of sphere ``p`` into cells ``xlo..xlo+m-1`` of row
+    ``(z, y)`` (wrapped if ``xperiodic``, else clipped). Returns whether a cell of the row now
+    holds two particles."""
+    two = False
+    x = xlo % nx if xperiodic else xlo
+    for i in range(m):
+        e = frac[i]
+        if e > 0.0 and 0 <= x < nx:
+            two |= _insert(eps, ids, z, y, x, np.float32(e), p)
+        x += 1
+        if x == nx and xperiodic:
+            x = 0
+    return two
+
+
+@njit(parallel=True, cache=True, fastmath=FASTMATH, error_model="numpy")
 def map_spheres(centres, radii, periodic, eps, ids):
     """Fill the covering fractions and particle indices of every cell.
 
@@ -99,9 +157,12 @@ def map_spheres(centres, radii, periodic, eps, ids):
     n = centres.shape[0]
     # visiting particles in order of y keeps the touched rows in cache
     order = np.argsort(centres[:, 1] * nx + centres[:, 0])
+    rmax = radii.max() if n > 0 else 0.0
     for z in prange(nz):
         eps[:, z] = 0.0
         ids[:, z] = -1
+        two = np.zeros(ny, np.bool_)  # rows with a second slot: only they may need renormalising
+        frac = np.empty(2 * int(rmax + _HALF_DIAG) + 3)
         for k in range(n):
             p = order[k]
             r = radii[p]
@@ -128,23 +189,13 @@ def map_spheres(centres, radii, periodic, eps, ids):
                 rx = math.sqrt(rem)
                 xlo = int(math.ceil(centres[p, 0] - rx))
                 xhi = int(math.floor(centres[p, 0] + rx))
-                # cells with |x - cx| < rin are fully inside: no geometry needed
-                inner = (r - _HALF_DIAG) ** 2 - dz * dz - dy * dy
-                rin = math.sqrt(inner) if (r > _HALF_DIAG and inner > 0.0) else -1.0
-                for xx in range(xlo, xhi + 1):
-                    x = xx
-                    if periodic[0]:
-                        x = xx % nx
-                    elif xx < 0 or xx >= nx:
-                        continue
-                    ddx = xx - centres[p, 0]
-                    if abs(ddx) < rin:
-                        _insert(eps, ids, z, y, x, np.float32(1.0), p)
-                        continue
-                    e = cell_fraction(ddx, dy, dz, r)
-                    if e > 0.0:
-                        _insert(eps, ids, z, y, x, np.float32(e), p)
+                m = xhi - xlo + 1
+                _row_fractions(dy, dz, r, centres[p, 0], xlo, m, frac)
+                if _insert_row(eps, ids, z, y, xlo, m, nx, periodic[0], frac, p):
+                    two[y] = True
         for y in range(ny):
+            if not two[y]:
+                continue
             for x in range(nx):
                 t = eps[0, z, y, x] + eps[1, z, y, x]
                 if t > 1.0:

@@ -90,7 +90,7 @@ def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, force_
                                     period, iperiod, ob)
                         collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, True)
                         force_block(ob, idsf, e0, vol, max(fx0 - xb, 0), min(fx1 - xb, n), xb,
-                                    y, z, centres, vels, omegas, period, iperiod, acc, c)
+                                    y, z, centres, period, iperiod, acc, c)
                     else:
                         collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, False)
                     stats_block(ob, n, st)

@@ -1,11 +1,17 @@
 """Row-level building blocks of the fused pull collide-and-stream (Eqs. 11-15, 20-22).
 
-A *row* is one line of cells ``(z, y, x0:x1)``. Every stage is a short loop over x with
-unit stride, so LLVM vectorises it; the per-row scratch arrays live in L1/L2:
+A *row* is one line of cells ``(z, y, x0:x1)``. Two sets of building blocks live here:
 
-* ``buf``  (Q, nx) float64: shifted populations ``f_i - w_i`` pulled into the row,
-* ``mom``  (5, nx) float64: ``drho = rho - 1``, ``ux``, ``uy``, ``uz``, ``rho`` (Eqs. 11-12),
-* ``sol``  (9, nx) float64: PSM weights and solid velocities, see :func:`solid_row`.
+* The **fast path** of the bulk kernels :func:`lbm.kernels.bgk.bgk_step` and
+  :func:`lbm.kernels.psm.psm_step` (second half of this module): each cell is computed fully
+  unrolled from the 15 populations read straight from ``f``, into one flat row buffer ``ob``
+  with the compile-time row stride :data:`S` (rows: populations, moments, PSM solid data; see
+  ``R_*``), which one copy loop per direction then writes to ``g``.
+* The **general row functions** used by the platen pass (:mod:`lbm.walls`), on per-row scratch
+  arrays: ``buf`` (Q, nx) pulled shifted populations, ``mom`` (5, nx) ``drho, ux, uy, uz,
+  rho`` (Eqs. 11-12), ``sol`` (9, nx) PSM weights and solid velocities (:func:`solid_row`).
+
+Both compute the same collisions (the fast path is checked against them to round-off).
 
 Shifted equilibrium (Eq. 15 minus ``w_i``)::
 
@@ -257,8 +263,6 @@ R_RHO, R_UX, R_UY, R_UZ, R_U2 = 15, 16, 17, 18, 19
 R_BT, R_B1, R_V1, R_B2, R_V2 = 20, 21, 22, 25, 26  # R_V1/R_V2: x, y, z in three rows each
 NROW = 29
 OPT = {"fastmath": FASTMATH, "error_model": "numpy"}
-#: only for the min/max statistics: NaN reaches the instability check through the plain sum
-OPT_NNAN = {"fastmath": True, "error_model": "numpy"}
 W0, W1, W7 = float(W[0]), float(W[1]), float(W[7])
 EX = E[:, 0].copy()
 EY = E[:, 1].copy()
@@ -482,30 +486,33 @@ def store_block(ob, gg, base, xb, n):
             gg[uint64(b + x)] = ob[uint64(o + x)]
 
 
-@njit(**OPT_NNAN)
-def _minmax_block(ob, n, st):
-    rmin = st[0]
-    u2max = st[1]
-    for x in range(n):
-        r = ob[uint64(R_RHO * S + x)]
-        u2 = ob[uint64(R_U2 * S + x)]
-        rmin = r if r < rmin else rmin  # not min(): numba's min() tests for NaN explicitly
-        u2max = u2 if u2 > u2max else u2max
-    st[0] = rmin
-    st[1] = u2max
+@njit(inline="always", **OPT)
+def _order_key(bits):
+    """Map the bits of a float64 to an int64 with the same order (negative values reversed)."""
+    return bits ^ ((bits >> 63) & 0x7FFFFFFFFFFFFFFF)
 
 
 @njit(**OPT)
 def stats_block(ob, n, st):
     """Fold ``min rho``, ``max u.u`` and the NaN-propagating ``sum (rho - 1 + u.u)`` into ``st``.
 
-    The min/max loop is compiled with ``nnan`` (so it vectorises); a NaN or inf anywhere
-    still makes the sum non-finite, which is what the instability check tests first.
+    The min/max are integer reductions on order-preserving keys of the float bits (float
+    min/max reductions do not vectorise without ``nnan``); a NaN or inf anywhere makes the
+    sum non-finite, which is what the instability check tests first.
     """
-    _minmax_block(ob, n, st)
+    obi = ob.view(np.int64)
+    sti = st.view(np.int64)
+    kmin = _order_key(sti[0])
+    kmax = _order_key(sti[1])
     s = 0.0
     for x in range(n):
+        kr = _order_key(obi[uint64(R_RHO * S + x)])
+        ku = _order_key(obi[uint64(R_U2 * S + x)])
+        kmin = kr if kr < kmin else kmin
+        kmax = ku if ku > kmax else kmax
         s += (ob[uint64(R_RHO * S + x)] - 1.0) + ob[uint64(R_U2 * S + x)]
+    sti[0] = _order_key(kmin)
+    sti[1] = _order_key(kmax)
     st[2] += s
 
 
@@ -518,29 +525,15 @@ def block_has_solid(epsf, e0, vol, n):
     return s > 0.0
 
 
-@njit(inline="always", **OPT)
-def _solid_point(p, x, y, z, centres, vels, omegas, period, iperiod):
-    """Minimum-image ``r`` from particle ``p`` to the cell and the solid velocity there."""
-    rx = x - centres[p, 0]
-    ry = y - centres[p, 1]
-    rz = z - centres[p, 2]
-    rx -= period[0] * np.rint(rx * iperiod[0])
-    ry -= period[1] * np.rint(ry * iperiod[1])
-    rz -= period[2] * np.rint(rz * iperiod[2])
-    vx = vels[p, 0] + omegas[p, 1] * rz - omegas[p, 2] * ry
-    vy = vels[p, 1] + omegas[p, 2] * rx - omegas[p, 0] * rz
-    vz = vels[p, 2] + omegas[p, 0] * ry - omegas[p, 1] * rx
-    return rx, ry, rz, vx, vy, vz
-
-
 @njit(**OPT)
 def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, period, iperiod,
                 ob):
     """PSM weights and solid velocities of cells ``xb + x`` (``0 <= x < n``) into ``ob``.
 
     Same quantities as :func:`solid_row`; an empty slot (``eps = 0``) gets weight and velocity
-    0. The particle data are gathered per cell, so this loop stays scalar and may branch.
-    ``iperiod`` is ``1/period`` (0 where not periodic).
+    0. ``iperiod`` is ``1/period`` (0 where not periodic). The weights take one vectorised
+    loop; the velocities one loop per slot that reloads the particle data only when the
+    particle changes along the row.
     """
     for x in range(n):
         e1 = np.float64(epsf[uint64(e0 + x)])
@@ -548,37 +541,54 @@ def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, per
         et = e1 + e2
         bt = et * tm / ((1.0 - et) + tm)
         sc = bt / max(et, 1e-30)
-        v1x = v1y = v1z = v2x = v2y = v2z = 0.0
-        if e1 > 0.0:
-            _, _, _, v1x, v1y, v1z = _solid_point(idsf[uint64(e0 + x)], xb + x, y, z, centres,
-                                                  vels, omegas, period, iperiod)
-            if e2 > 0.0:
-                _, _, _, v2x, v2y, v2z = _solid_point(idsf[uint64(vol + e0 + x)], xb + x, y, z,
-                                                      centres, vels, omegas, period, iperiod)
         ob[uint64(R_BT * S + x)] = bt
         ob[uint64(R_B1 * S + x)] = e1 * sc
         ob[uint64(R_B2 * S + x)] = e2 * sc
-        ob[uint64(R_V1 * S + x)] = v1x
-        ob[uint64((R_V1 + 1) * S + x)] = v1y
-        ob[uint64((R_V1 + 2) * S + x)] = v1z
-        ob[uint64(R_V2 * S + x)] = v2x
-        ob[uint64((R_V2 + 1) * S + x)] = v2y
-        ob[uint64((R_V2 + 2) * S + x)] = v2z
+    for s in range(2):
+        rv = R_V1 if s == 0 else R_V2
+        p = -1
+        cx = cy = cz = vx = vy = vz = ox = oy = oz = 0.0
+        for x in range(n):
+            ux = uy = uz = 0.0
+            if epsf[uint64(s * vol + e0 + x)] > 0.0:
+                q = idsf[uint64(s * vol + e0 + x)]
+                if q != p:
+                    p = q
+                    cx, cy, cz = centres[p, 0], centres[p, 1], centres[p, 2]
+                    vx, vy, vz = vels[p, 0], vels[p, 1], vels[p, 2]
+                    ox, oy, oz = omegas[p, 0], omegas[p, 1], omegas[p, 2]
+                rx, ry, rz = _min_image(xb + x - cx, y - cy, z - cz, period, iperiod)
+                ux = vx + oy * rz - oz * ry
+                uy = vy + oz * rx - ox * rz
+                uz = vz + ox * ry - oy * rx
+            ob[uint64(rv * S + x)] = ux
+            ob[uint64((rv + 1) * S + x)] = uy
+            ob[uint64((rv + 2) * S + x)] = uz
+
+
+@njit(inline="always", **OPT)
+def _min_image(rx, ry, rz, period, iperiod):
+    """Minimum image of ``r`` on the periodic axes (``iperiod = 1/period``, 0 if not periodic)."""
+    return (rx - period[0] * np.rint(rx * iperiod[0]), ry - period[1] * np.rint(ry * iperiod[1]),
+            rz - period[2] * np.rint(rz * iperiod[2]))
 
 
 @njit(**OPT)
-def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, vels, omegas, period, iperiod,
-                acc, chunk):
+def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, period, iperiod, acc, chunk):
     """Eqs. (23)-(24) of local cells ``x0 <= x < x1`` into ``acc[chunk]`` (as :func:`solid_row`).
 
-    Reads the pre-collision moments and the slot weights of ``ob``. Consecutive cells of the
-    same particle are summed in registers first (one ``acc`` update per run of cells).
+    Reads the pre-collision moments, the slot weights and the solid velocities of ``ob``.
+    Consecutive cells of the same particle are summed in registers first (one ``acc`` update
+    per run of cells).
     """
     for s in range(2):
+        rb = R_B1 if s == 0 else R_B2
+        rv = R_V1 if s == 0 else R_V2
         p = -1
+        cx = cy = cz = 0.0
         sx = sy = sz = tx = ty = tz = 0.0
         for x in range(x0, x1):
-            b = ob[uint64((R_B1 + 4 * s) * S + x)]
+            b = ob[uint64(rb * S + x)]
             if b > 0.0:
                 q = idsf[uint64(s * vol + e0 + x)]
                 if q != p:
@@ -586,12 +596,12 @@ def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, vels, omegas, peri
                         _add6(acc, chunk, p, sx, sy, sz, tx, ty, tz)
                     p = q
                     sx = sy = sz = tx = ty = tz = 0.0
-                rx, ry, rz, vx, vy, vz = _solid_point(q, xb + x, y, z, centres, vels, omegas,
-                                                      period, iperiod)
+                    cx, cy, cz = centres[p, 0], centres[p, 1], centres[p, 2]
+                rx, ry, rz = _min_image(xb + x - cx, y - cy, z - cz, period, iperiod)
                 br = b * ob[uint64(R_RHO * S + x)]
-                fx = br * (ob[uint64(R_UX * S + x)] - vx)
-                fy = br * (ob[uint64(R_UY * S + x)] - vy)
-                fz = br * (ob[uint64(R_UZ * S + x)] - vz)
+                fx = br * (ob[uint64(R_UX * S + x)] - ob[uint64(rv * S + x)])
+                fy = br * (ob[uint64(R_UY * S + x)] - ob[uint64((rv + 1) * S + x)])
+                fz = br * (ob[uint64(R_UZ * S + x)] - ob[uint64((rv + 2) * S + x)])
                 sx += fx
                 sy += fy
                 sz += fz

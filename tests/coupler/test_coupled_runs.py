@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 
 import h5py
-import numpy as np
 import pytest
 
 from coupler.config import config_from_dict

@@ -31,7 +31,7 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
         ({"dem": {"timestep": 1e-6}}, "[dem] timestep"),
         ({"biaxial": {"platen_velocity": 1e-3}}, "exactly one of platen_velocity"),
         ({"biaxial": {"snapshot_strains": [0.5]}}, "[biaxial] snapshot_strains"),
-        ({"fluid": {"tau": 1.0, "compressibility": 1e-6}}, "exactly one of tau"),
+        ({"fluid": {"tau": 1.0, "compressibility": 1e-6}}, "[fluid] tau"),
         ({"fluid": {"tau": 0.4}}, "[fluid] tau"),
         ({"coupling": {"bvalue_compressibilities": [-1e-6]}},
          "[coupling] bvalue_compressibilities"),

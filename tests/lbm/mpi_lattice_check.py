@@ -119,7 +119,7 @@ def run_case(comm, name, shape, steps, dims, precision, collision, spheres, gene
     rank = comm.Get_rank()
     rho, vel = initial_fields(shape)
     par = ParallelFluid(shape, UNITS, comm=comm, dims=dims, precision=precision,
-                        collision=collision, walls=False)
+                        collision=collision, walls=False, check_every=50)
     par.set_equilibrium(rho, vel)
     ser = None
     if rank == 0:
@@ -139,6 +139,8 @@ def run_case(comm, name, shape, steps, dims, precision, collision, spheres, gene
     mass = par.fluid_mass_lu()
     mom = par.fluid_momentum_lu()
     f_par = par.gather_populations()
+    fp = par.particle_forces_lu() if spheres else None       # collective calls
+    fp_si = par.particle_forces_si() if spheres else None
     out = None
     if rank == 0:
         ser.step(steps)
@@ -158,13 +160,12 @@ def run_case(comm, name, shape, steps, dims, precision, collision, spheres, gene
             out.update(split_row_report(par, ser, diff))
         if spheres:
             fs = ser._particle_force
-            fp = par.particle_forces_lu()
             scale = np.abs(fs).max(axis=0)
             out["force_max_abs_lu"] = float(scale[:3].max())
             out["force_rel_diff"] = float(np.abs(fp[:, :3] - fs[:, :3]).max() / scale[:3].max())
             out["torque_rel_diff"] = float(np.abs(fp[:, 3:] - fs[:, 3:]).max() / scale[3:].max())
             # the SI accessors agree with the lattice sums on every rank
-            assert np.allclose(par.particle_forces_si(), ser.particle_forces_si(),
+            assert np.allclose(fp_si, ser.particle_forces_si(),
                                rtol=1e-10, atol=0)
         bound = {"fluid": 0.0, "psm": 0.0, "psm_generic": 1e-12}[name]
         if spheres and par.dims[0] > 1:

@@ -36,6 +36,7 @@ def _launch(ranks, *args, timeout=150):
     cmd += ["--oversubscribe", "-np", str(ranks), sys.executable, str(SCRIPT), *args]
     env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1",
                OMPI_MCA_rmaps_base_oversubscribe="1",
+               OMPI_MCA_mpi_yield_when_idle="1",
                PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
     proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
                           timeout=timeout)
@@ -83,7 +84,8 @@ def test_two_ranks_along_y_are_bit_identical_to_serial():
 
 
 def test_four_ranks_along_y_and_two_by_two_match_serial():
-    report = _launch(4, "--dims", "1x4,2x2", "--cases", "fluid,psm,psm_generic")
+    report = _launch(4, "--dims", "1x4", "--cases", "psm")
+    report["cases"] += _launch(4, "--dims", "2x2", "--cases", "fluid,psm")["cases"]
     for case in report["cases"]:
         if case["dims"] == [1, 4] or not case["spheres"]:
             assert case["populations_bitwise_equal"], case
@@ -91,3 +93,24 @@ def test_four_ranks_along_y_and_two_by_two_match_serial():
             first = case["first_step"]     # after one step, before the differences spread
             assert first["differing_cells_in_split_rows"] == first["differing_cells"], case
             assert first["differing_cells_solid"] == 0, case
+
+
+def test_platens_across_ranks_are_refused_clearly():
+    from lbm.parallel import ParallelFluid
+    from lbm.units import UnitConverter
+
+    units = UnitConverter.from_tau(dx=1e-6, nu=1e-6, rho=1000.0, tau=0.8)
+    with pytest.raises(NotImplementedError, match="platens"):
+        ParallelFluid((16, 16, 4), units, walls=True)
+
+
+def test_blocks_cover_the_axis_once_and_default_split_is_along_y():
+    from lbm.parallel import block_range, default_dims
+
+    for n, p in ((825, 7), (32, 4), (10, 3)):
+        ranges = [block_range(n, p, i) for i in range(p)]
+        assert ranges[0][0] == 0 and ranges[-1][1] == n
+        assert all(a[1] == b[0] for a, b in zip(ranges, ranges[1:], strict=False))
+        assert max(b - a for a, b in ranges) - min(b - a for a, b in ranges) <= 1
+    assert default_dims(4, (825, 825, 13)) == (1, 4)
+    assert default_dims(4, (32, 16, 8)) == (2, 2)

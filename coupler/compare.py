@@ -1,0 +1,121 @@
+"""DEM-CV against DEM-LBM on the same specimen (paper Figs. 5-10), one command.
+
+``run_comparison`` runs the DEM-CV reference (unless its result file exists) and the
+undrained DEM-LBM test at each compressibility, then draws side by side: the stress
+paths with a marker every 0.5 % strain (Figs. 5a, 6), the stress ratio (Figs. 5b, 7),
+the pore pressure (Fig. 10), and, at the last snapshot, the particle velocity
+fluctuations (Fig. 8) and particle stresses (Fig. 9) with the computed shear bands.
+It also reports the largest difference in q between DEM-LBM and DEM-CV below 4 %
+strain, normalised by DEM-CV's q there (the comparison of the paper's Fig. 5).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from coupler.biaxial import run_biaxial  # noqa: E402
+from coupler.config import Config  # noqa: E402
+from coupler.fluid import fluid_units  # noqa: E402
+from coupler.output import Result, read_result  # noqa: E402
+from coupler.plots import (  # noqa: E402
+    draw_particle_stress,
+    draw_stress_path,
+    draw_stress_ratio,
+    draw_velocity_field,
+)
+from coupler.undrained import result_path, run_undrained_biaxial  # noqa: E402
+
+SMALL_STRAIN = 0.04
+"""Upper end of the small-strain range of Fig. 5, where DEM-LBM should follow DEM-CV."""
+
+
+def q_difference(coupled: Result, cv: Result, upto: float = SMALL_STRAIN) -> float:
+    """max |q_LBM - q_CV| / max |q_CV| over axial strains up to ``upto`` (q_CV interpolated
+    at the coupled run's strains)."""
+    e_c, q_c = coupled.timeseries["axial_strain"], coupled.timeseries["q"]
+    e_r, q_r = cv.timeseries["axial_strain"], cv.timeseries["q"]
+    keep = e_c <= min(upto, e_r.max())
+    if not keep.any():
+        return float("nan")
+    reference = np.interp(e_c[keep], e_r, q_r)
+    scale = np.max(np.abs(q_r[e_r <= upto])) if np.any(e_r <= upto) else np.nan
+    return float(np.max(np.abs(q_c[keep] - reference)) / scale)
+
+
+def run_comparison(config: Config, compressibilities=None) -> dict:
+    """DEM-CV and DEM-LBM at each compressibility (default: ``[fluid]``'s), figures, summary."""
+    start = time.perf_counter()
+    betas = list(compressibilities or [fluid_units(config).beta])
+    cv_path = config.run.path / "biaxial_cv.h5"
+    if not cv_path.is_file():
+        run_biaxial(config, "cv")
+    cv = read_result(cv_path)
+    coupled = {}
+    for beta in betas:
+        path = result_path(config, beta)
+        if not path.is_file():
+            run_undrained_biaxial(config, compressibility=beta)
+        coupled[beta] = read_result(path)
+    figures = draw_comparison(cv, coupled, config.run.path)
+    rows = [{"beta": beta, "q_difference_below_4pct": q_difference(r, cv),
+             "pore_pressure_final": float(r.timeseries["pore_pressure"][-1]),
+             "axial_strain": float(r.timeseries["axial_strain"][-1])}
+            for beta, r in coupled.items()]
+    print(format_comparison(rows), file=sys.stderr)
+    return {"mode": "compare", "cv": str(cv_path), "results": rows,
+            "figures": [str(f) for f in figures], "wall_clock_s": time.perf_counter() - start}
+
+
+def draw_comparison(cv: Result, coupled: dict, out_dir: Path) -> list[Path]:
+    """The side-by-side figures; returns their paths."""
+    out_dir = Path(out_dir)
+    fig, (ax_path, ax_ratio, ax_u) = plt.subplots(1, 3, figsize=(15, 4.3))
+    draw_stress_path(ax_path, cv, "DEM-CV")
+    draw_stress_ratio(ax_ratio, cv, "DEM-CV")
+    for beta, result in coupled.items():
+        label = f"DEM-LBM beta={beta:.3g}"
+        draw_stress_path(ax_path, result, label)
+        draw_stress_ratio(ax_ratio, result, label)
+        ts = result.timeseries
+        ax_u.plot(100 * ts["axial_strain"], ts["pore_pressure"], label=label)
+    ax_u.set_xlabel("axial strain (%)")
+    ax_u.set_ylabel("mean pore pressure (Pa)")
+    ax_u.set_title("pore pressure (Fig. 10)")
+    for ax in (ax_path, ax_ratio, ax_u):
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    paths = [out_dir / "compare_stress_paths.png"]
+    fig.savefig(paths[0], dpi=120)
+    plt.close(fig)
+    runs = {"DEM-CV": cv, **{f"DEM-LBM beta={b:.3g}": r for b, r in coupled.items()}}
+    snaps = {name: r.snapshots[-1] for name, r in runs.items() if r.snapshots}
+    if snaps:
+        fig, axes = plt.subplots(2, len(snaps), figsize=(5.5 * len(snaps), 10), squeeze=False)
+        for k, (name, snap) in enumerate(snaps.items()):
+            draw_velocity_field(axes[0, k], snap)
+            draw_particle_stress(axes[1, k], snap)
+            strain = 100 * float(snap.get("axial_strain", np.nan))
+            axes[0, k].set_title(f"{name}: velocity fluctuations, {strain:.1f}% (Fig. 8)")
+            axes[1, k].set_title(f"{name}: particle stress, {strain:.1f}% (Fig. 9)")
+        fig.tight_layout()
+        paths.append(out_dir / "compare_fields.png")
+        fig.savefig(paths[-1], dpi=110)
+        plt.close(fig)
+    return paths
+
+
+def format_comparison(rows: list[dict]) -> str:
+    lines = [f"{'beta (1/Pa)':>12} {'max|dq|/q_CV (<4%)':>20} {'u final (Pa)':>13} "
+             f"{'strain':>8}"]
+    for r in rows:
+        lines.append(f"{r['beta']:>12.3e} {r['q_difference_below_4pct']:>20.3f} "
+                     f"{r['pore_pressure_final']:>13.3g} {r['axial_strain']:>8.4f}")
+    return "\n".join(lines)
