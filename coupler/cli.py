@@ -134,11 +134,19 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    from benchmarks.lbm_bench import main as bench_lbm
-
+    """``bench lbm``: one-process kernel benchmark; with ``--ranks`` (other than 1) the MPI
+    strong-scaling benchmark of :mod:`benchmarks.scaling` (it launches mpirun itself)."""
     if args.target != "lbm":
         print(f"demlbm bench: unknown target {args.target!r}; choose 'lbm'", file=sys.stderr)
         return 2
+    ranks_parser = argparse.ArgumentParser(add_help=False)
+    ranks_parser.add_argument("--ranks", default="1")
+    if ranks_parser.parse_known_args(args.rest)[0].ranks.strip() != "1":
+        from benchmarks.scaling import main as bench_scaling
+
+        return bench_scaling(args.rest)
+    from benchmarks.lbm_bench import main as bench_lbm
+
     return bench_lbm(args.rest)
 
 

@@ -82,14 +82,24 @@ def _insert(eps, ids, z, y, x, e, p):
     return False
 
 
+_CHUNK = 16  # cells per call of _row_fractions: a constant trip count, fully vectorised
+
+
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy")
 def _row_fractions(dy, dz, r, cx, xlo, m, out):
-    """``out[i] = cell_fraction(xlo + i - cx, dy, dz, r)`` for ``i < m``: the same formula,
-    written branch-free (selects instead of ``if``, no ``min``/``max`` calls) so it vectorises.
+    """``out[i] = cell_fraction(xlo + i - cx, dy, dz, r)`` for ``i < m`` (and up to the next
+    multiple of ``_CHUNK``): the same formula, written branch-free (selects instead of ``if``,
+    no ``min``/``max`` calls) in chunks of constant length so that it vectorises.
     """
+    for c0 in range(0, m, _CHUNK):
+        _chunk_fractions(dy, dz, r, cx, xlo + c0, out[c0:c0 + _CHUNK])
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+def _chunk_fractions(dy, dz, r, cx, xlo, out):
     dyz2 = dy * dy + dz * dz
     ay, az = abs(dy), abs(dz)
-    for i in range(m):
+    for i in range(_CHUNK):
         ddx = xlo + i - cx
         d = math.sqrt(ddx * ddx + dyz2)
         dd = d if d > 1e-12 else 1e-12
@@ -162,7 +172,7 @@ def map_spheres(centres, radii, periodic, eps, ids):
         eps[:, z] = 0.0
         ids[:, z] = -1
         two = np.zeros(ny, np.bool_)  # rows with a second slot: only they may need renormalising
-        frac = np.empty(2 * int(rmax + _HALF_DIAG) + 3)
+        frac = np.empty((2 * int(rmax + _HALF_DIAG) + 3 + _CHUNK) // _CHUNK * _CHUNK)
         for k in range(n):
             p = order[k]
             r = radii[p]
