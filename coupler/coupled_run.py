@@ -40,6 +40,12 @@ from lbm.solver import FluidSolver
 from lbm.units import UnitConverter
 
 
+SERVO_INTEGRAL_CROSSINGS = 5.0
+"""Integral time of the stress-controlled platens in coupled runs, in acoustic crossing
+times of the specimen: without it the servo lags the axial platens by a stress error of
+V_N / (servo gain), hundreds of Pa at I = 1e-2 with a stiff fluid (measured)."""
+
+
 @dataclass
 class CoupledRun:
     """An open coupled run: the DEM run, the lattice, and the stepper joining them."""
@@ -149,6 +155,8 @@ def open_coupled_run(config: Config, log_path: Path, *, compressibility: float |
     run.mass0 = progress.get("fluid_mass0_lu", solver.fluid_mass_lu())
     run.control_every = max(1, round(config.coupling.control_steps / plan.substeps))
     dem.platens.stiffness_factor = servo_stiffness_factor(config, units, dem.platens)
+    dem.platens.integral_time = SERVO_INTEGRAL_CROSSINGS * max(
+        dem.platens.width, dem.platens.height) / units.cs
     return run, progress
 
 

@@ -116,6 +116,9 @@ class Platens:
         self.stiffness_factor = 1.0
         """Stiffness the servo sees, relative to the skeleton's row of contacts; a coupled run
         adds the pore fluid's (:func:`coupler.fluid.servo_stiffness_factor`)."""
+        self.integral_time: float | None = None
+        """Integral time of the servo, s; None: the skeleton's wave crossing time. A coupled
+        run sets a few acoustic crossing times of the fluid, which carries the load there."""
         self._wall_velocity: dict[str, list[float]] = {}
         self._create(domain, workdir)
 
@@ -210,7 +213,8 @@ class Platens:
         per_force = self.gain * self.mean_diameter / (
             self.stiffness_factor * self.material.normal_stiffness * length * self.contact_time)
         span = self.width if p.axis == 0 else self.height
-        integral_time = 2.0 * (span / self.mean_diameter) * self.contact_time / self.gain
+        integral_time = self.integral_time or (
+            2.0 * (span / self.mean_diameter) * self.contact_time / self.gain)
         integral = p.integral + error * interval
         speed = per_force * (error + integral / integral_time)
         if abs(speed) < self.max_speed:  # no integration while saturated (anti-windup)
