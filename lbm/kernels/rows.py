@@ -289,7 +289,7 @@ def _moments15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12, f13, f14):
 
 @njit(inline="always", **OPT)
 def _pair(fq, fo, w, eu, base, rho, omega, omega_m):
-    """BGK/TRT collision of the opposite pair ``(q, -q)``, ``eu = e_q . u`` (see collide_bgk_row)."""
+    """BGK/TRT collision of the pair ``(q, -q)``, ``eu = e_q . u`` (see collide_bgk_row)."""
     even = w * (base + 4.5 * rho * eu * eu)
     odd = w * 3.0 * rho * eu
     dp = omega * (even - 0.5 * (fq + fo))
