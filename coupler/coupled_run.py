@@ -39,7 +39,6 @@ from lbm.lattice import CS2
 from lbm.solver import FluidSolver
 from lbm.units import UnitConverter
 
-
 SERVO_INTEGRAL_CROSSINGS = 5.0
 """Integral time of the stress-controlled platens in coupled runs, in acoustic crossing
 times of the specimen: without it the servo lags the axial platens by a stress error of

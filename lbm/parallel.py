@@ -65,21 +65,20 @@ import time
 import numba
 import numpy as np
 
-from lbm import solver as _solver_mod
 from lbm.diagnostics import LatticeInstability, check_stats
 from lbm.fields import add_body_force, moments, set_equilibrium
 from lbm.kernels.bgk import bgk_step
 from lbm.kernels.psm import psm_step
 from lbm.lattice import CS2, E, Q
 from lbm.solids import map_spheres
-from lbm.solver import FORCE_CHUNKS, MAGIC
+from lbm.solver import FORCE_CHUNKS, MAGIC, SERIAL_CELLS, particles_to_lu
 
 _PRECISIONS = {"fp64": np.float64, "fp32": np.float32}
 _HALF_DIAG = 0.5 * np.sqrt(3.0)
 #: populations that cross a face moving in +axis / -axis (axis 0 = x, 1 = y)
 CROSS_PLUS = tuple(tuple(int(q) for q in np.flatnonzero(E[:, a] == 1)) for a in range(2))
 CROSS_MINUS = tuple(tuple(int(q) for q in np.flatnonzero(E[:, a] == -1)) for a in range(2))
-_SERIAL_CELLS = getattr(_solver_mod, "SERIAL_CELLS", 32768)
+
 # message tags: populations travelling towards +x, -x, +y, -y
 _TAG = {(0, 1): 10, (0, -1): 11, (1, 1): 12, (1, -1): 13}
 
@@ -311,21 +310,10 @@ class ParallelFluid:
     def set_particles(self, positions, velocities, omegas, radii):
         """All particles (SI (N,3), (N,3), (N,3), (N,), the same on every rank); maps the images
         that reach this rank's block and ghosts."""
-        u = self.units
-        pos = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
-        n = len(pos)
-        vel = np.asarray(velocities, dtype=np.float64).reshape(n, 3)
-        om = np.asarray(omegas, dtype=np.float64).reshape(n, 3)
-        rad = np.asarray(radii, dtype=np.float64).reshape(n)
-        if not (np.isfinite(pos).all() and np.isfinite(vel).all() and np.isfinite(om).all()):
-            raise ValueError("particle positions, velocities and omegas must be finite")
-        if n and not (rad > 0).all():
-            raise ValueError("particle radii must be positive")
         t0 = time.perf_counter()
-        # the same expressions as FluidSolver.set_particles, so the centres are identical
-        self._set_particle_arrays(u.length_to_lu(pos - self.origin) - 0.5,
-                                  u.velocity_to_lu(vel), u.angular_velocity_to_lu(om),
-                                  u.length_to_lu(rad))
+        # the same conversion as FluidSolver.set_particles, so the centres are identical
+        self._set_particle_arrays(*particles_to_lu(self.units, self.origin, positions,
+                                                   velocities, omegas, radii))
         self.time_split["mapping"] += time.perf_counter() - t0
 
     def _set_particle_arrays(self, centres, vels, omegas, radii):
@@ -367,7 +355,7 @@ class ParallelFluid:
         """Advance ``n`` steps (collective). Small blocks run on one numba thread, as in
         :meth:`lbm.solver.FluidSolver.step`."""
         lnx, lny, nz = self.local_shape
-        if lnx * lny * nz >= _SERIAL_CELLS:
+        if lnx * lny * nz >= SERIAL_CELLS:
             self._step(n)
             return
         threads = numba.get_num_threads()

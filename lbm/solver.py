@@ -69,6 +69,22 @@ class PlatenState:
                              "x-min < x-max and y-min < y-max")
 
 
+def particles_to_lu(units, origin, positions, velocities, omegas, radii):
+    """Check SI particle arrays ((N,3), (N,3), (N,3), (N,)) and convert them to the kernels'
+    lattice coordinates: (centres, velocities, angular velocities, radii), cell i at i."""
+    pos = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
+    n = len(pos)
+    vel = np.asarray(velocities, dtype=np.float64).reshape(n, 3)
+    om = np.asarray(omegas, dtype=np.float64).reshape(n, 3)
+    rad = np.asarray(radii, dtype=np.float64).reshape(n)
+    if not (np.isfinite(pos).all() and np.isfinite(vel).all() and np.isfinite(om).all()):
+        raise ValueError("particle positions, velocities and omegas must be finite")
+    if n and not (rad > 0).all():
+        raise ValueError("particle radii must be positive")
+    return (units.length_to_lu(pos - origin) - 0.5, units.velocity_to_lu(vel),
+            units.angular_velocity_to_lu(om), units.length_to_lu(rad))
+
+
 class FluidSolver:
     """D3Q15 lattice-Boltzmann fluid with partially saturated spheres and platens.
 
@@ -177,20 +193,9 @@ class FluidSolver:
 
     def set_particles(self, positions, velocities, omegas, radii):
         """Set the particles (SI arrays (N,3), (N,3), (N,3), (N,)) and re-map the solids."""
-        u = self.units
-        pos = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
-        n = len(pos)
-        vel = np.asarray(velocities, dtype=np.float64).reshape(n, 3)
-        om = np.asarray(omegas, dtype=np.float64).reshape(n, 3)
-        rad = np.asarray(radii, dtype=np.float64).reshape(n)
-        if not (np.isfinite(pos).all() and np.isfinite(vel).all() and np.isfinite(om).all()):
-            raise ValueError("particle positions, velocities and omegas must be finite")
-        if n and not (rad > 0).all():
-            raise ValueError("particle radii must be positive")
         t0 = time.perf_counter()
-        self._set_particle_arrays(u.length_to_lu(pos - self.origin) - 0.5,
-                                  u.velocity_to_lu(vel), u.angular_velocity_to_lu(om),
-                                  u.length_to_lu(rad))
+        self._set_particle_arrays(*particles_to_lu(self.units, self.origin, positions,
+                                                   velocities, omegas, radii))
         self.time_split["mapping"] += time.perf_counter() - t0
 
     def _set_particle_arrays(self, centres, vels, omegas, radii):
