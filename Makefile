@@ -27,6 +27,10 @@ liggghts:
 venv: $(STAMP)
 
 $(STAMP): pyproject.toml
+	@python3 -c "import ensurepip, venv" 2>/dev/null || { \
+	    echo "[setup] installing python3-venv from Debian packages"; \
+	    export DEBIAN_FRONTEND=noninteractive; \
+	    apt-get update -q && apt-get install -y -q python3-venv python3-dev; }
 	@test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q -e '.[dev]'
