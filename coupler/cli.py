@@ -9,8 +9,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
+
+_SERIAL_ONLY = ("prepare", "biaxial", "bvalue", "compare", "demo")
+"""Subcommands that run on one MPI rank only (the lattice decomposition of lbm/parallel.py
+does not yet carry the platens or LIGGGHTS)."""
 
 
 def _print_json(obj: dict) -> None:
@@ -232,6 +237,13 @@ def main(argv: list[str] | None = None) -> int:
     from lbm.errors import LatticeInstability
 
     args = build_parser().parse_args(argv)
+    ranks = int(os.environ.get("OMPI_COMM_WORLD_SIZE", os.environ.get("PMI_SIZE", "1")))
+    if ranks > 1 and args.command in _SERIAL_ONLY:
+        print(f"demlbm {args.command}: started on {ranks} MPI ranks, but coupled and DEM runs "
+              "use one rank today (every rank would run the same case and write the same "
+              "files); run it without mpirun. What runs in parallel: docs/cluster.md",
+              file=sys.stderr)
+        return 2
     try:
         return args.func(args)
     except (ConfigError, FileNotFoundError) as err:
