@@ -1,0 +1,37 @@
+"""The ``demlbm`` command's error paths: a user sees what is wrong and a non-zero status."""
+
+import pytest
+
+from coupler.cli import main
+
+
+def test_unknown_validation_case_names_the_known_ones(capsys):
+    assert main(["validate", "no-such-case"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown case 'no-such-case'" in err and "restitution" in err and "drag" in err
+
+
+def test_bad_config_key_is_reported_with_its_section(tmp_path, capsys):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text("[specimen]\nmin_diameter = -1e-6\n")
+    assert main(["prepare", str(cfg)]) == 2
+    assert "[specimen] min_diameter" in capsys.readouterr().err
+
+
+def test_missing_specimen_tells_to_run_prepare(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f'[run]\noutput_dir = "{tmp_path / "out"}"\n')
+    assert main(["biaxial", str(cfg), "--mode", "coupled"]) == 2
+    assert "demlbm prepare" in capsys.readouterr().err
+
+
+def test_experiments_refuse_to_run_on_several_mpi_ranks(monkeypatch, capsys):
+    monkeypatch.setenv("OMPI_COMM_WORLD_SIZE", "2")
+    assert main(["biaxial", "examples/demo.toml", "--mode", "coupled"]) == 2
+    assert "one rank" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("text", ["abc", "-1e-6", ""])
+def test_compressibility_list_rejects_non_positive_or_non_numbers(text, capsys):
+    with pytest.raises(SystemExit):
+        main(["bvalue", "examples/demo.toml", "--compressibility", text])
