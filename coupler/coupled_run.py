@@ -80,8 +80,10 @@ class CoupledRun:
         def fluid_on_platens():
             platens.set_external_forces(fluid_normal_forces(self.solver, platens))
 
+        held = self.control_every * self.plan.lbm_dt
         self.stepper.step(platen_state(platens), control=fluid_on_platens,
-                          advance=lambda n: platens.advance(n, control=control))
+                          advance=lambda n: platens.advance(n, control=control,
+                                                            control_interval=held))
 
     def fluid_row(self) -> dict[str, float]:
         """Time-series columns of the fluid: mean pore pressure (Pa), fluid mass inside the

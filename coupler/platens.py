@@ -226,16 +226,20 @@ class Platens:
         next_height = self.height - (top.speed + bottom.speed) * interval
         return 0.5 * (self.width - self.area0 / next_height) / interval
 
-    def advance(self, steps: int, control: bool = True) -> None:
+    def advance(self, steps: int, control: bool = True,
+                control_interval: float | None = None) -> None:
         """Choose every platen's speed (unless ``control`` is False: keep them), run ``steps``
         DEM steps, read positions and forces.  LIGGGHTS is only told about a platen's
-        velocity when it changed (each change costs a LIGGGHTS re-initialisation)."""
+        velocity when it changed (each change costs a LIGGGHTS re-initialisation).
+        ``control_interval`` (s) is the time the chosen speeds will hold, when longer than
+        these ``steps`` (a coupled run controls every few LBM steps)."""
         interval = steps * self.lmp.timestep
         if control:
+            held = control_interval or interval
             for p in self.platens.values():
                 if p.mode == "stress":
-                    p.speed = self._servo_speed(p, interval)
-            side = self._area_speed(interval)
+                    p.speed = self._servo_speed(p, held)
+            side = self._area_speed(held)
             for p in self.platens.values():
                 if p.mode == "area":
                     p.speed = side
