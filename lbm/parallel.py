@@ -62,7 +62,6 @@ from __future__ import annotations
 
 import time
 
-import numba
 import numpy as np
 
 from lbm.diagnostics import LatticeInstability, check_stats
@@ -71,7 +70,7 @@ from lbm.kernels.bgk import bgk_step
 from lbm.kernels.psm import psm_step
 from lbm.lattice import CS2, E, Q
 from lbm.solids import map_spheres
-from lbm.solver import FORCE_CHUNKS, MAGIC, SERIAL_CELLS, particles_to_lu
+from lbm.solver import FORCE_CHUNKS, MAGIC, particles_to_lu, threads_for
 
 _PRECISIONS = {"fp64": np.float64, "fp32": np.float32}
 _HALF_DIAG = 0.5 * np.sqrt(3.0)
@@ -355,15 +354,8 @@ class ParallelFluid:
         """Advance ``n`` steps (collective). Small blocks run on one numba thread, as in
         :meth:`lbm.solver.FluidSolver.step`."""
         lnx, lny, nz = self.local_shape
-        if lnx * lny * nz >= SERIAL_CELLS:
+        with threads_for(lnx * lny * nz):
             self._step(n)
-            return
-        threads = numba.get_num_threads()
-        numba.set_num_threads(1)
-        try:
-            self._step(n)
-        finally:
-            numba.set_num_threads(threads)
 
     def _step(self, n):
         tau = self.units.tau

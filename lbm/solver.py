@@ -11,6 +11,7 @@ force -> swap -> platens advance by ``velocity * dt`` (covering / uncovering cel
 instability check. Forces on particles and platens are those of the last step.
 """
 
+import contextlib
 import time
 from dataclasses import dataclass, field
 
@@ -67,6 +68,21 @@ class PlatenState:
         if self.position[0] >= self.position[1] or self.position[2] >= self.position[3]:
             raise ValueError(f"PlatenState.position {self.position} must satisfy "
                              "x-min < x-max and y-min < y-max")
+
+
+@contextlib.contextmanager
+def threads_for(cells):
+    """Run the enclosed kernels on one numba thread when the lattice has fewer than
+    ``SERIAL_CELLS`` cells (there a parallel launch costs more than the work)."""
+    if cells >= SERIAL_CELLS:
+        yield
+        return
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        yield
+    finally:
+        numba.set_num_threads(threads)
 
 
 def particles_to_lu(units, origin, positions, velocities, omegas, radii):
@@ -235,15 +251,8 @@ class FluidSolver:
         costs more than the work (measured ~10x slower on a loaded 2-core machine).
         """
         nx, ny, nz = self.shape
-        if nx * ny * nz >= SERIAL_CELLS:
+        with threads_for(nx * ny * nz):
             self._step(n)
-            return
-        threads = numba.get_num_threads()
-        numba.set_num_threads(1)
-        try:
-            self._step(n)
-        finally:
-            numba.set_num_threads(threads)
 
     def _step(self, n):
         tau = self.units.tau
