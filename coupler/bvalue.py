@@ -54,22 +54,11 @@ def wall_fluid_stress(run: CoupledRun) -> float:
     return float(np.mean(stresses))
 
 
-def inside_platens(run: CoupledRun) -> tuple[slice, slice, slice]:
-    """Index slices (z, y, x) of the lattice cells whose centres lie between the platens."""
-    solver = run.solver
-    x0, x1, y0, y1 = run.platens.walls
-    dx = run.units.dx
-    ox, oy = solver.origin[0], solver.origin[1]
-    i0, i1 = int(np.ceil((x0 - ox) / dx - 0.5)), int(np.floor((x1 - ox) / dx - 0.5))
-    j0, j1 = int(np.ceil((y0 - oy) / dx - 0.5)), int(np.floor((y1 - oy) / dx - 0.5))
-    return slice(None), slice(j0, j1 + 1), slice(i0, i1 + 1)
-
-
 def run_bvalue(config: Config, beta: float, out: Path) -> dict:
     """One B-value test at fluid compressibility ``beta`` (1/Pa); its time series go to the
     group ``beta_<beta>`` of the HDF5 file ``out``. Returns the row of Table 2 plus
     diagnostics."""
-    _, _, attrs = load_specimen(config)
+    packing, _, attrs = load_specimen(config)
     sigma_c = float(attrs["confining_stress"])
     c_s = float(attrs["compressibility_drained"])
     d_sigma = config.coupling.bvalue_stress_increment_rel * sigma_c
@@ -80,7 +69,7 @@ def run_bvalue(config: Config, beta: float, out: Path) -> dict:
     u0 = run.initial_pore_pressure
     platens.set_stress(NAMES, sigma_c + u0)
     run.step()
-    sl = inside_platens(run)
+    sl = run.solver.fluid_cells()
     rho_before = run.solver.density_lu()[sl]
     solid = run.solver.solid_fraction()[sl]
     area0 = platens.area
@@ -115,8 +104,7 @@ def run_bvalue(config: Config, beta: float, out: Path) -> dict:
     rho_after = run.solver.density_lu()[sl]
     n_lattice = lattice_fluid_fraction(rho_before, rho_after, solid)
     porosity_2d = float(attrs["porosity"])
-    radii = load_specimen(config)[0].radii
-    porosity_3d = slab_porosity(radii, area0, platens.thickness)
+    porosity_3d = slab_porosity(packing.radii, area0, platens.thickness)
     row = {
         "beta": beta, "B": b_measured,
         "B_theory_2d": skempton_b(porosity_2d, beta, c_s),

@@ -15,23 +15,20 @@ import sys
 import time
 from pathlib import Path
 
-import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from coupler.biaxial import run_biaxial  # noqa: E402
-from coupler.config import Config  # noqa: E402
-from coupler.fluid import fluid_units  # noqa: E402
-from coupler.output import Result, read_result  # noqa: E402
-from coupler.plots import (  # noqa: E402
+from coupler.biaxial import run_biaxial
+from coupler.config import Config
+from coupler.fluid import fluid_units
+from coupler.output import Result, read_result
+from coupler.plots import (
     draw_particle_stress,
     draw_stress_path,
     draw_stress_ratio,
     draw_velocity_field,
 )
-from coupler.undrained import result_path, run_undrained_biaxial  # noqa: E402
+from coupler.undrained import result_path, run_undrained_biaxial
 
 SMALL_STRAIN = 0.04
 """Upper end of the small-strain range of Fig. 5, where DEM-LBM should follow DEM-CV."""

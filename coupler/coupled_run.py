@@ -159,8 +159,3 @@ def open_coupled_run(config: Config, log_path: Path, *, compressibility: float |
     dem.platens.integral_time = SERVO_INTEGRAL_CROSSINGS * max(
         dem.platens.width, dem.platens.height) / units.cs
     return run, progress
-
-
-def lbm_steps_for(duration: float, units: UnitConverter) -> int:
-    """Whole LBM steps covering ``duration`` seconds."""
-    return max(1, math.ceil(duration / units.dt))

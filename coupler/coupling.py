@@ -108,9 +108,6 @@ class CoupledStepper:
         self.solver = solver
         self.plan = plan
         self.timer = StepTimer()
-        self.hydro_forces = np.zeros((0, 3))
-        self.hydro_torques = np.zeros((0, 3))
-        self.particle_ids = np.zeros(0, dtype=np.int64)
 
     def step(self, platen_state, control=None, advance=None) -> None:
         """One LBM step and its DEM substeps.
@@ -128,7 +125,6 @@ class CoupledStepper:
         velocities = np.array(lmp.velocities())
         omegas = np.array(lmp.angular_velocities())
         radii = np.array(lmp.radii())
-        self.particle_ids = np.array(lmp.ids(), dtype=np.int64)
         t1 = time.perf_counter()
         solver.set_platens(platen_state)
         solver.set_particles(positions, velocities, omegas, radii)
@@ -140,7 +136,6 @@ class CoupledStepper:
         forces[:, 2] = 0.0  # monolayer: no out-of-plane force ...
         torques[:, :2] = 0.0  # ... and no in-plane torque
         lmp.set_hydrodynamics(forces, torques)
-        self.hydro_forces, self.hydro_torques = forces, torques
         t4 = time.perf_counter()
         if control is not None:
             control()
