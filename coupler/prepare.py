@@ -4,10 +4,11 @@ confining stress, equilibrium, and the drained compressibility C_s of the skelet
 Stages, in one LIGGGHTS run:
 
 1. Loose, overlap-free grid placement (:func:`coupler.specimen.loose_packing`).
-2. Consolidation with the *frictionless* material (standard practice for a dense specimen:
-   friction and rolling friction 0), all four platens stress-controlled at sigma_c, until
-   equilibrium (below).  Global viscous damping is on in stages 2-4
-   (:meth:`DemRun.set_damping`), never while shearing.
+2. Consolidation with the friction lowered to ``[specimen] consolidation_friction`` (rolling
+   friction off too when it is 0): standard practice for a dense specimen; 0 gives the densest packing and a
+   small friction tunes the porosity (``examples/paper.toml``: 0.1 for the paper's 0.15).
+   All four platens are stress-controlled at sigma_c, until equilibrium (below).  Global
+   viscous damping is on in stages 2-4 (:meth:`DemRun.set_damping`), never while shearing.
 3. Friction restored to ``[material] friction`` (the property is redefined in place, checked
    in this build), equilibrium again.  This is the specimen: LIGGGHTS restart file (contact
    history included) + HDF5 (particles, platens, porosity, measures).
@@ -36,7 +37,7 @@ import numpy as np
 from tqdm import tqdm
 
 from coupler import specimen as sp
-from coupler.config import Config, contact_material
+from coupler.config import Config, SpecimenConfig, contact_material
 from coupler.liggghts import Liggghts
 from coupler.materials import ContactMaterial
 from coupler.output import ResultFile, read_result
@@ -78,15 +79,13 @@ class DemRun:
     def set_damping(self, on: bool) -> None:
         """Global viscous damping for equilibration (``fix viscous``), off for shearing.
 
-        gamma = m omega_0 with omega_0 = sqrt(K^n / m) of a mean sphere (damping ratio 0.5 of
-        a contact): hysteretic contacts oscillating below their largest overlap are elastic
-        (Eq. 6 unloads and reloads at E_r K^n), so without it a packing rings for ever.
+        gamma = m omega_0 min(1, 2 pi / n) with omega_0 = sqrt(K^n / m) of a mean sphere and
+        n = sqrt(N) the spheres across the specimen (:func:`damping_coefficient`).
+        Hysteretic contacts oscillating below their largest overlap are elastic (Eq. 6
+        unloads and reloads at E_r K^n), so without damping a packing rings for ever.
         """
         if on:
-            s = self.config.specimen
-            d = 0.5 * (s.min_diameter + s.max_diameter)
-            mass = s.density * math.pi / 6.0 * d**3
-            gamma = math.sqrt(self.material.normal_stiffness * mass)
+            gamma = damping_coefficient(self.config.specimen, self.material.normal_stiffness)
             self.lmp.command(f"fix damping all viscous {gamma!r}")
         else:
             self.lmp.command("unfix damping")
@@ -117,6 +116,22 @@ def material_property_commands(material: ContactMaterial) -> list[str]:
                       for i in range(1, n + 1) for j in range(1, n + 1))
     return [*commands, "fix mat_UnloadingStiffness all property/global UnloadingStiffness "
             f"peratomtypepair {n} {values}"]
+
+
+def damping_coefficient(spec: SpecimenConfig, normal_stiffness: float) -> float:
+    """Global viscous damping gamma (kg/s) that critically damps the specimen's slowest mode.
+
+    A specimen n = sqrt(N) spheres across has its slowest mode at omega_min ~ pi omega_0 / n
+    (a half wave between opposite platens, omega_0 = sqrt(K^n / m) of a mean sphere);
+    critical damping of it is gamma = 2 m omega_min = m omega_0 (2 pi / n).  Stronger damping
+    overdamps the slow modes and relaxation slows down as n^2 (measured: 9409 spheres with
+    gamma = m omega_0 had not settled after 7e-3 s, 6e5 steps); the fast modes are damped
+    by the contacts themselves.  Capped at m omega_0 (damping ratio 0.5 of one contact).
+    """
+    d = 0.5 * (spec.min_diameter + spec.max_diameter)
+    mass = spec.density * math.pi / 6.0 * d**3
+    across = math.sqrt(spec.n_particles)
+    return math.sqrt(normal_stiffness * mass) * min(1.0, 2.0 * math.pi / across)
 
 
 def max_platen_speed(config: Config) -> float:
@@ -271,7 +286,7 @@ def run_prepare(config: Config, json_summary: bool = False) -> dict:
     )
     run.set_damping(True)
     run.platens.set_stress(NAMES, s.confining_stress)
-    consolidation = equilibrate(run, "consolidation (frictionless)")
+    consolidation = equilibrate(run, f"consolidation (friction {s.consolidation_friction:g})")
     run.set_friction(None)
     final, particles, sigma_p = _final_equilibrium(run)
     restart = out / SPECIMEN_RESTART
@@ -372,4 +387,5 @@ def load_specimen(config: Config) -> tuple[sp.Packing, Path, dict]:
         walls=tuple(float(w) for w in result.walls),
         thickness=float(result.attrs["thickness"]),
     )
+    sp.check_walls(packing, str(path))
     return packing, path.parent / str(result.attrs["restart"]), result.attrs

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coupler.config import SpecimenConfig
+from coupler.config import ConfigError, SpecimenConfig
 
 MIN_MESH_SPAN = 1.2e-4
 """Smallest platen length, m (LIGGGHTS rejects meshes spanning less than 1e-4)."""
@@ -119,6 +119,31 @@ def min_gap(packing: Packing) -> float:
         dist = np.hypot(*(xy[i + 1 :] - xy[i]).T) - r[i + 1 :] - r[i]
         gaps.append(dist.min())
     return float(min(gaps))
+
+
+MAX_WALL_OVERLAP = 0.1
+"""Largest sphere-platen overlap, as a fraction of the radius, that :func:`check_walls`
+accepts in a specimen file (consolidated at the paper's stresses: ~1e-2)."""
+
+
+def check_walls(packing: Packing, source: str) -> None:
+    """Reject, before LIGGGHTS starts, platens that cross or pass each other, and spheres
+    that lie outside the platens or overlap one by more than :data:`MAX_WALL_OVERLAP` of
+    their radius.  ``source`` names the input in the message (e.g. the specimen file)."""
+    x0, x1, y0, y1 = packing.walls
+    if not (x0 < x1 and y0 < y1):
+        raise ConfigError(
+            f"{source}: platens overlap or are out of order: x_left {x0!r} < x_right {x1!r} "
+            f"and y_bottom {y0!r} < y_top {y1!r} must hold")
+    xy, r = packing.positions[:, :2], packing.radii
+    depth = np.max(np.stack([x0 - (xy[:, 0] - r), xy[:, 0] + r - x1,
+                             y0 - (xy[:, 1] - r), xy[:, 1] + r - y1]), axis=0) / r
+    worst = int(np.argmax(depth))
+    if depth[worst] > MAX_WALL_OVERLAP:
+        raise ConfigError(
+            f"{source}: particle {int(packing.ids[worst])} overlaps a platen by "
+            f"{depth[worst]:.3g} of its radius (at most {MAX_WALL_OVERLAP} accepted): the "
+            "platens do not enclose the specimen")
 
 
 @dataclass(frozen=True)

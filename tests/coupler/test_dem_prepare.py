@@ -50,3 +50,20 @@ def test_specimen_file_holds_particles_walls_porosity_and_compressibility(prepar
     assert (config.run.path / str(result.attrs["restart"])).is_file()
     with h5py.File(summary["output"]) as h5:
         assert np.all(np.diff(h5["particles/ids"][...]) == 1)  # rows sorted by atom ID
+
+
+@pytest.mark.parametrize("n_particles", [64, 9409])
+def test_damping_critically_damps_the_slowest_mode_of_the_specimen(n_particles):
+    from coupler.config import config_from_dict
+    from coupler.prepare import damping_coefficient
+
+    s = config_from_dict({"specimen": {"n_particles": n_particles}}).specimen
+    k = 1.43e-2
+    d = 0.5 * (s.min_diameter + s.max_diameter)
+    mass = s.density * np.pi / 6.0 * d**3
+    omega_0 = np.sqrt(k / mass)
+    omega_min = np.pi * omega_0 / np.sqrt(n_particles)  # half wave across sqrt(N) spheres
+    gamma = damping_coefficient(s, k)
+    # damping ratio of the slowest mode 1 (critical), capped at 0.5 for one contact
+    expected = min(1.0, 0.5 * omega_0 / omega_min)
+    assert gamma / (2.0 * mass * omega_min) == pytest.approx(expected, rel=1e-12)

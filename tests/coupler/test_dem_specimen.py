@@ -3,11 +3,20 @@ range, and the 2D porosity is 1 - sum(pi r^2) / A."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
-from coupler.config import config_from_dict
-from coupler.specimen import MIN_MESH_SPAN, area_porosity, domain_for, loose_packing, min_gap
+from coupler.config import ConfigError, config_from_dict
+from coupler.specimen import (
+    MIN_MESH_SPAN,
+    area_porosity,
+    check_walls,
+    domain_for,
+    loose_packing,
+    min_gap,
+)
 
 
 def _spec(**changes):
@@ -49,3 +58,19 @@ def test_domain_holds_platens_long_enough_for_liggghts_mesh_check():
     domain = domain_for(packing)
     assert domain.platen_length >= MIN_MESH_SPAN
     assert domain.hi[0] - domain.lo[0] > domain.platen_length
+
+
+@pytest.mark.parametrize(
+    ("walls", "fragment"),
+    [
+        (lambda w: (w[1], w[0], w[2], w[3]), "platens overlap or are out of order"),
+        (lambda w: (w[0], w[1], w[2], 0.5 * (w[2] + w[3])), "overlaps a platen"),
+    ],
+)
+def test_specimen_walls_that_cross_or_cut_the_particles_are_rejected(walls, fragment):
+    packing = loose_packing(_spec(), seed=3)
+    check_walls(packing, "specimen.h5")  # the loose packing itself is accepted
+    bad = dataclasses.replace(packing, walls=walls(packing.walls))
+    with pytest.raises(ConfigError, match=fragment) as err:
+        check_walls(bad, "specimen.h5")
+    assert str(err.value).startswith("specimen.h5: ")
