@@ -4,9 +4,10 @@ confining stress, equilibrium, and the drained compressibility C_s of the skelet
 Stages, in one LIGGGHTS run:
 
 1. Loose, overlap-free grid placement (:func:`coupler.specimen.loose_packing`).
-2. Consolidation with the friction lowered to ``[specimen] consolidation_friction`` (rolling
-   friction off too when it is 0): standard practice for a dense specimen; 0 gives the densest packing and a
-   small friction tunes the porosity (``examples/paper.toml``: 0.1 for the paper's 0.15).
+2. Consolidation with the friction lowered to ``[specimen] consolidation_friction``
+   (rolling friction off too when it is 0): standard practice for a dense specimen; 0 gives
+   the densest packing and a small friction tunes the porosity (``examples/paper.toml``:
+   0.1 for the paper's 0.15).
    All four platens are stress-controlled at sigma_c, until equilibrium (below).  Global
    viscous damping is on in stages 2-4 (:meth:`DemRun.set_damping`), never while shearing.
 3. Friction restored to ``[material] friction`` (the property is redefined in place, checked
