@@ -4,8 +4,9 @@ A checkpoint is a directory ``<output>/<run>.checkpoint/`` holding
 
 * ``dem.restart``: LIGGGHTS ``write_restart`` (particles, velocities, contact history);
 * ``state.h5``: ``/lattice/<name>`` every array of :meth:`lbm.solver.FluidSolver.state`,
-  ``/platens`` attrs (position, speed, mode, target stress, external force per platen;
-  the platen controller's clock and step count; initial width, height, area) and
+  ``/platens`` attrs (position, speed, mode, area feed-forward, target stress, external
+  force per platen; the platen controller's clock and step count; initial width, height,
+  area) and
   ``/progress`` attrs (the loop's own counters: samples written, next snapshot, ...).
 
 Both files are written to temporary names and renamed, so a run killed while writing a
@@ -51,6 +52,7 @@ def write_checkpoint(directory: Path, lmp, solver, platens: Platens, progress: d
             p = platens.platens[name]
             g.attrs.update({f"{name}_{k}": getattr(p, k) for k in _PLATEN_FIELDS})
             g.attrs[f"{name}_mode"] = p.mode
+            g.attrs[f"{name}_follow_area"] = p.follow_area
         g.attrs.update(time=platens.time, steps=platens.steps, width0=platens.width0,
                        height0=platens.height0, area0=platens.area0)
         h5.create_group("progress").attrs["json"] = json.dumps(progress)
@@ -79,6 +81,7 @@ def restore_platens(platens: Platens, attrs: dict) -> None:
         for k in _PLATEN_FIELDS:
             setattr(p, k, float(attrs[f"{name}_{k}"]))
         p.mode = str(attrs[f"{name}_mode"])
+        p.follow_area = bool(attrs[f"{name}_follow_area"])
     platens.time = float(attrs["time"])
     platens.steps = int(attrs["steps"])
     platens.width0 = float(attrs["width0"])

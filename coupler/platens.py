@@ -20,6 +20,13 @@ Control modes of a platen (velocities are *inward*, positive = compressing):
               An integral term, dN -> dN + int(dN dt) / T_i with T_i = 2 T / gain (damping
               ratio ~0.7 for the first-order loop), removes the lag a moving target or a
               dilating specimen would otherwise leave (~20 % of sigma_c in drained shear).
+              With ``follow_area`` (the side platens of the undrained test) the speed that
+              keeps the area constant at the current axial rate is added as feed-forward,
+              -W (V_top + V_bottom) / (2 H): a nearly incompressible pore fluid makes the
+              specimen move so, and the servo is left to correct the stress only.  Without
+              it the servo lags the axial loading by about one wave crossing time
+              (measured: side total stress 110 Pa for a 50 Pa target, the area 0.24 % too
+              small, at 0.6 % strain in the demo's undrained test).
 ``area``      the constant-area rule of DEM-CV: the pair of side platens moves so that
               width x height at the end of every interval equals the initial area.
 
@@ -63,6 +70,8 @@ class Platen:
     force: float = 0.0
     integral: float = 0.0
     """Time integral of the servo's force error (N s), its integral (I) term."""
+    follow_area: bool = False
+    """Stress control plus the constant-area feed-forward (module docstring)."""
 
     @property
     def axis(self) -> int:
@@ -189,11 +198,13 @@ class Platens:
         for n in names:
             self.platens[n].mode, self.platens[n].speed = "velocity", float(speed)
 
-    def set_stress(self, names, target: float) -> None:
+    def set_stress(self, names, target: float, follow_area: bool = False) -> None:
         """Stress control towards ``target`` (Pa, compression positive); may change any time
-        (the servo's integral term is kept, so a change of target is followed smoothly)."""
+        (the servo's integral term is kept, so a change of target is followed smoothly).
+        ``follow_area`` adds the constant-area feed-forward (module docstring)."""
         for n in names:
-            self.platens[n].mode, self.platens[n].target_stress = "stress", float(target)
+            p = self.platens[n]
+            p.mode, p.target_stress, p.follow_area = "stress", float(target), follow_area
 
     def set_constant_area(self) -> None:
         """DEM-CV rule for the side platens: width follows area0 / height, area0 the area now."""
@@ -221,6 +232,12 @@ class Platens:
             p.integral = integral
         return float(np.clip(speed, -self.max_speed, self.max_speed))
 
+    def _area_feed_forward(self) -> float:
+        """Inward speed of each side platen that keeps W H constant at the current axial
+        speeds: dW/dt = -(W / H) dH/dt shared by two platens."""
+        top, bottom = self.platens["top"], self.platens["bottom"]
+        return -0.5 * self.width * (top.speed + bottom.speed) / self.height
+
     def _area_speed(self, interval: float) -> float:
         top, bottom = self.platens["top"], self.platens["bottom"]
         next_height = self.height - (top.speed + bottom.speed) * interval
@@ -238,7 +255,8 @@ class Platens:
             held = control_interval or interval
             for p in self.platens.values():
                 if p.mode == "stress":
-                    p.speed = self._servo_speed(p, held)
+                    p.speed = self._servo_speed(p, held) + (
+                        self._area_feed_forward() if p.follow_area else 0.0)
             side = self._area_speed(held)
             for p in self.platens.values():
                 if p.mode == "area":

@@ -17,6 +17,7 @@ the fluid columns and ``/fluid/<nnn>`` mid-plane fields); checkpoints every
 from __future__ import annotations
 
 import math
+import sys
 import time
 from pathlib import Path
 
@@ -37,6 +38,8 @@ from coupler.stress import platen_velocity_for
 
 MAX_OVERLAP_REL = 0.05
 """Mean overlap / diameter above which the run stops: the contacts are exploding."""
+NONUNIFORM_PORE_PRESSURE = 0.1
+"""Axial minus lateral pore pressure, as a fraction of sigma_c, above which a run warns."""
 
 
 def result_path(config: Config, beta: float) -> Path:
@@ -63,11 +66,15 @@ def fluid_midplane(run: CoupledRun) -> dict[str, np.ndarray]:
 
 def fluid_columns(run: CoupledRun) -> dict[str, float]:
     """The coupled run's own time-series columns: pore pressure, fluid mass, total stress on
-    each platen (particles + fluid), and seconds per LBM step of each part of the step."""
+    each platen (particles + fluid), the fluid's normal stress on the axial (top, bottom)
+    and the lateral (left, right) platens, and seconds per LBM step of each part of it."""
     platens = run.platens
     row = run.fluid_row()
     for n in NAMES:
         row[f"total_stress_{n}"] = platens.stress(n, include_external=True)
+    fluid = {n: row[f"total_stress_{n}"] - platens.stress(n) for n in NAMES}
+    row["pore_pressure_axial"] = 0.5 * (fluid["top"] + fluid["bottom"])
+    row["pore_pressure_lateral"] = 0.5 * (fluid["left"] + fluid["right"])
     for key, value in run.stepper.timer.split().items():
         row[f"seconds_{key}"] = value
     return row
@@ -104,7 +111,8 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
     platens = run.platens
     if not restart:
         platens.set_velocity(("bottom", "top"), v_n)
-        platens.set_stress(("left", "right"), sigma_c + run.initial_pore_pressure)
+        platens.set_stress(("left", "right"), sigma_c + run.initial_pore_pressure,
+                           follow_area=True)
     h5 = (reopen_result(out, rows=progress["samples"]) if restart
           else ResultFile(out, "biaxial", config, mode="coupled"))
     with h5:
@@ -146,6 +154,7 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
             run.stepper.timer.total += time.perf_counter() - tick
         recorder.close()
         last = recorder.last
+        warn_nonuniform_pore_pressure(last, float(config.specimen.confining_stress))
         summary = _summary(config, run, first, last, beta, specimen_attrs,
                            time.perf_counter() - wall_start, out)
         h5.write_walls(NAMES, list(platens.walls))
@@ -166,11 +175,26 @@ def _summary(config, run, first, last, beta, specimen_attrs, wall_clock, out) ->
         "output": str(out), "beta": beta, "B": measured_b(config, beta),
         "pore_pressure_initial": first["pore_pressure"],
         "pore_pressure_final": last["pore_pressure"],
+        "pore_pressure_axial_minus_lateral": (last["pore_pressure_axial"]
+                                              - last["pore_pressure_lateral"]),
         "fluid_mass_change_rel": last["fluid_mass_change_rel"],
         "lbm_steps": run.solver.step_count, "dem_substeps": run.plan.substeps,
         "lbm_dt": run.plan.lbm_dt, "dem_dt": run.plan.dem_dt, "tau": run.units.tau,
         "step_time_split": run.stepper.timer.split(),
     }
+
+
+def warn_nonuniform_pore_pressure(row: dict, confining_stress: float) -> None:
+    """Warn when the fluid presses on the axial platens harder than on the lateral ones by
+    more than ``NONUNIFORM_PORE_PRESSURE`` of sigma_c: the pore pressure has not
+    equalised across the specimen, so the test is not quasi-static for the fluid."""
+    gap = row["pore_pressure_axial"] - row["pore_pressure_lateral"]
+    if abs(gap) > NONUNIFORM_PORE_PRESSURE * confining_stress:
+        print(f"warning: the pore pressure on the axial platens exceeds that on the lateral "
+              f"ones by {gap:.3g} Pa ({gap / confining_stress:.2f} of sigma_c): the loading "
+              "is too fast for the pore fluid to equalise (the gap grows with V_N, "
+              "docs/status.md); lower [biaxial] inertial_number / platen_velocity",
+              file=sys.stderr)
 
 
 def measured_b(config: Config, beta: float) -> float:
