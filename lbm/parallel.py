@@ -1,4 +1,4 @@
-"""The D3Q15 lattice decomposed into blocks over MPI ranks (mpi4py), fully periodic fluid + PSM.
+"""The D3Q15 lattice decomposed into blocks over MPI ranks (mpi4py): fluid, PSM spheres, platens.
 
 Decomposition
 -------------
@@ -30,6 +30,7 @@ One step
 
 Every owned cell does exactly the arithmetic of the serial solver, so the fluid is
 bit-identical to :class:`lbm.solver.FluidSolver` (measured: ``tests/lbm/test_parallel.py``).
+(Wall pass and platen moves after step 2: see "Platens" below.)
 One exception, with particles and x decomposed: the kernel collides a whole row (z, y) with
 the PSM formula as soon as one of its cells is solid, and fluid cells give the BGK value only
 up to fast-math reassociation (1 ulp). An x face cuts rows, so a fluid cell whose serial row
@@ -51,11 +52,26 @@ positions that are not exact binary fractions, ``centre - offset`` may round dif
 from the serial minimum image and change a solid velocity in the last bit (the test's
 generic-position case, fp32 storage, still came out bit-identical).
 
-Not implemented
----------------
-Moving platens (``walls``) across block faces: :class:`ParallelFluid` raises
-``NotImplementedError`` for any ``walls`` other than False; use
-:class:`lbm.solver.FluidSolver` (one rank, numba threads) for runs with platens.
+Platens
+-------
+With ``walls`` the four moving platens of :mod:`lbm.walls` cut across any block. Their
+geometry (positions, velocities, the fluid rectangle ``_rect`` in global indices) is the
+same on every rank and evolves by the serial code (:class:`lbm.platen_motion.PlatenMotion`);
+each rank runs the unmodified wall pass and node covering on its owned cells only (the
+``window`` argument of :func:`lbm.walls.wall_step` / :func:`lbm.walls.move_rectangle`, with
+the rectangle shifted to local indices). The pass pulls only the populations that cross a
+face, so the ordinary halo serves it, corners included. Covering or uncovering cells (a
+platen crossing a cell centre, known to all ranks at once) refills a cell from its neighbour
+towards the fluid, possibly across a block face: x platens move first, then y platens,
+each after a full (all ``Q``) halo exchange, which is what one serial call does. Each rank
+keeps its share of the strip books (rank 0 also the initial strips) and of the platen
+forces: the books are summed when read (``fluid_mass_lu``), the platen forces in the same
+``Allreduce`` as the particle forces. Measured (``tests/lbm/mpi_walls_check.py``, 200
+steps, platens crossing 1-2 cells each): bit-identical populations on 1 x 2 and 1 x 4
+ranks, within 8e-17 (6e-16 of the largest) on 2 x 2 and 4 x 1; books, pressure and forces
+within 5e-16 relative. :meth:`ParallelFluid.state` is a *global* checkpoint (gathered on
+rank 0, the format of :meth:`lbm.solver.FluidSolver.state`), so a run restarts on any
+number of ranks, or serially.
 """
 
 from __future__ import annotations
@@ -69,8 +85,10 @@ from lbm.fields import add_body_force, moments, set_equilibrium
 from lbm.kernels.bgk import bgk_step
 from lbm.kernels.psm import psm_step
 from lbm.lattice import CS2, E, Q
+from lbm.platen_motion import PlatenMotion
 from lbm.solids import map_spheres
-from lbm.solver import FORCE_CHUNKS, MAGIC, particles_to_lu, threads_for
+from lbm.solver import _WALLS, FORCE_CHUNKS, MAGIC, particles_to_lu, threads_for
+from lbm.walls import move_rectangle, wall_step
 
 _PRECISIONS = {"fp64": np.float64, "fp32": np.float32}
 _HALF_DIAG = 0.5 * np.sqrt(3.0)
@@ -106,8 +124,8 @@ def default_dims(ranks, shape):
     return best[1], best[2]
 
 
-class ParallelFluid:
-    """Periodic D3Q15 fluid (BGK/TRT, PSM spheres) decomposed over the ranks of ``comm``.
+class ParallelFluid(PlatenMotion):
+    """D3Q15 fluid (BGK/TRT, PSM spheres, platens) decomposed over the ranks of ``comm``.
 
     Call every method collectively (all ranks, same arguments). Arguments and results
     follow :class:`lbm.solver.FluidSolver` (SI unless ``_lu``; global arrays indexed
@@ -124,20 +142,16 @@ class ParallelFluid:
         :func:`default_dims`.
     origin, precision, mach_limit, collision
         As in :class:`lbm.solver.FluidSolver`.
-    walls : False
-        Only a fully periodic lattice is implemented; anything else raises
-        ``NotImplementedError``.
+    walls : True, False, "xy" or "y"
+        As in :class:`lbm.solver.FluidSolver` (see "Platens" in the module docstring).
     check_every : int
         Steps between global instability checks (each is one small ``Allreduce``).
     """
 
     def __init__(self, shape, units, comm=None, dims=None, origin=(0.0, 0.0, 0.0),
                  precision="fp64", walls=False, mach_limit=0.3, collision="bgk", check_every=1):
-        if walls not in (False, "", None):
-            raise NotImplementedError(
-                f"ParallelFluid: walls={walls!r} is not implemented (moving platens across "
-                "block faces); use walls=False, or lbm.solver.FluidSolver on one rank for "
-                "runs with platens")
+        if walls not in _WALLS:
+            raise ValueError(f"walls must be True, False, 'xy' or 'y', got {walls!r}")
         if precision not in _PRECISIONS:
             raise ValueError(f"precision must be 'fp64' or 'fp32', got {precision!r}")
         if collision not in ("bgk", "trt"):
@@ -161,6 +175,7 @@ class ParallelFluid:
         self.precision = precision
         self.mach_limit = float(mach_limit)
         self.collision = collision
+        self.walls = _WALLS[walls]
         self.check_every = int(check_every)
         self.dims = (px, py)
         self.comm = comm.Create_cart([py, px], periods=[True, True], reorder=False)
@@ -186,16 +201,24 @@ class ParallelFluid:
         self._eps = np.zeros((2, nz, lny, lnx), np.float32)
         self._ids = np.full((2, nz, lny, lnx), -1, np.int32)
         self._stats = np.zeros((nz, 3))
-        self._period = np.array([0.0 if px > 1 else nx, 0.0 if py > 1 else ny, nz])
-        self._force_box = np.array([gx, gx + self.owned[0], gy, gy + self.owned[1]],
-                                   dtype=np.int64)
+        # periodic (minimum image) only along whole axes without platens
+        self._period = np.array([0.0 if px > 1 or "x" in self.walls else nx,
+                                 0.0 if py > 1 or "y" in self.walls else ny, nz])
+        # local index = global index - shift; the owned cells in local indices
+        self._shift = np.array([x0 - gx, x0 - gx, y0 - gy, y0 - gy], dtype=np.int64)
+        self._window = np.array([gx, gx + self.owned[0], gy, gy + self.owned[1]],
+                                dtype=np.int64)
+        self._wacc = np.zeros((nz, 4, 4))
         self._body_force = np.zeros(3)
-        self._make_buffers()
+        self._buf = {}
         self._set_particle_arrays(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
                                   np.zeros(0))
         self.step_count = 0
         self.time_split = {"halo": 0.0, "halo_wait": 0.0, "kernel": 0.0, "forces": 0.0,
                            "mapping": 0.0, "check": 0.0}
+        self._keeps_books = self.rank == 0
+        self._init_platens()
+        self._platen_force_total = np.zeros((4, 3))
 
     # ---- geometry helpers -----------------------------------------------------------------
     @property
@@ -227,45 +250,45 @@ class ParallelFluid:
         return b
 
     # ---- halo exchange --------------------------------------------------------------------
-    def _make_buffers(self):
-        lnx, lny, nz = self.local_shape
-        dtype = self._f.dtype
-        self._buf = {}
-        for axis in (0, 1):
-            if not self.ghost[axis]:
-                continue
+    def _buffers(self, axis, sign, n):
+        """(send, receive) buffers ``(n, nz, face)`` of one face, made on first use."""
+        key = (axis, sign, n)
+        if key not in self._buf:
+            lnx, lny, nz = self.local_shape
             face = lny if axis == 0 else lnx
-            for sign in (1, -1):
-                n = len(CROSS_PLUS[axis])
-                self._buf[axis, sign] = (np.empty((n, nz, face), dtype),
-                                         np.empty((n, nz, face), dtype))
+            self._buf[key] = (np.empty((n, nz, face), self._f.dtype),
+                              np.empty((n, nz, face), self._f.dtype))
+        return self._buf[key]
 
     def _face(self, f, axis, index):
         """View ``f[:, :, :, index]`` (axis 0) or ``f[:, :, index, :]`` (axis 1)."""
         return f[:, :, :, index] if axis == 0 else f[:, :, index, :]
 
-    def exchange(self, f=None):
-        """Refresh the ghost layers of ``f`` (default: the current populations)."""
+    def exchange(self, f=None, full=False):
+        """Refresh the ghost layers of ``f`` (default: the current populations): the
+        populations the next step pulls across the faces, or all ``Q`` of them (``full``,
+        for reading whole ghost cells, e.g. their density)."""
         f = self._f if f is None else f
         for axis in (0, 1):
             if self.ghost[axis]:
-                self._exchange_axis(f, axis)
+                self._exchange_axis(f, axis, full)
 
-    def _exchange_axis(self, f, axis):
+    def _exchange_axis(self, f, axis, full=False):
         """Send the populations leaving the owned block through both faces of ``axis``."""
         lower, upper = self._nbr[axis]
         m = self.owned[axis]
         # moving +axis: from the top owned layer (index m) into the neighbour's lower ghost (0)
         # moving -axis: from the bottom owned layer (index 1) into the neighbour's upper ghost
-        plan = {1: (CROSS_PLUS[axis], m, 0, upper, lower),
-                -1: (CROSS_MINUS[axis], 1, m + 1, lower, upper)}
+        every = tuple(range(Q))
+        plan = {1: (every if full else CROSS_PLUS[axis], m, 0, upper, lower),
+                -1: (every if full else CROSS_MINUS[axis], 1, m + 1, lower, upper)}
         t0 = time.perf_counter()
         reqs = []
-        for sign, (_, _, _, _, src) in plan.items():
-            reqs.append(self.comm.Irecv(self._buf[axis, sign][1], source=src,
+        for sign, (qs, _, _, _, src) in plan.items():
+            reqs.append(self.comm.Irecv(self._buffers(axis, sign, len(qs))[1], source=src,
                                         tag=_TAG[axis, sign]))
         for sign, (qs, layer, _, dest, _) in plan.items():
-            send = self._buf[axis, sign][0]
+            send = self._buffers(axis, sign, len(qs))[0]
             face = self._face(f, axis, layer)
             for k, q in enumerate(qs):
                 send[k] = face[q]
@@ -275,7 +298,7 @@ class ParallelFluid:
         MPI.Request.Waitall(reqs)
         t2 = time.perf_counter()
         for sign, (qs, _, ghost, _, _) in plan.items():
-            recv = self._buf[axis, sign][1]
+            recv = self._buffers(axis, sign, len(qs))[1]
             face = self._face(f, axis, ghost)
             for k, q in enumerate(qs):
                 face[q] = recv[k]
@@ -318,6 +341,8 @@ class ParallelFluid:
     def _set_particle_arrays(self, centres, vels, omegas, radii):
         n = len(centres)
         self.n_particles = n
+        self._particles_lu = tuple(np.array(a, dtype=np.float64)
+                                   for a in (centres, vels, omegas, radii))
         src = np.arange(n)
         cen = np.array(centres, dtype=np.float64).reshape(n, 3)
         reach = np.asarray(radii, float) + _HALF_DIAG
@@ -328,7 +353,8 @@ class ParallelFluid:
             lo = self.offset[axis] - 1                     # first local cell (a ghost)
             hi = self.offset[axis] + self.owned[axis]      # last local cell (a ghost)
             keep_src, keep_cen = [], []
-            for k in (-1, 0, 1):
+            # periodic images along a periodic axis only (platens: the serial solver has none)
+            for k in ((0,) if "xy"[axis] in self.walls else (-1, 0, 1)):
                 c = cen.copy()
                 c[:, axis] = cen[:, axis] + k * length
                 hit = (c[:, axis] + reach[src] > lo) & (c[:, axis] - reach[src] < hi)
@@ -346,8 +372,7 @@ class ParallelFluid:
         self._particle_force = np.zeros((n, 6))
         self._partial_force = self._particle_force
         self._forces_reduced = True
-        periodic = np.array([not self.ghost[0], not self.ghost[1], True])
-        map_spheres(self._centres, self._radii, periodic, self._eps, self._ids)
+        map_spheres(self._centres, self._radii, self._period > 0, self._eps, self._ids)
 
     # ---- time stepping ---------------------------------------------------------------------
     def step(self, n=1):
@@ -366,16 +391,23 @@ class ParallelFluid:
             if self.n_particles:
                 psm_step(self._f, self._g, tau, self._omega_m, self._eps, self._ids,
                          self._centres, self._vels, self._omegas, self._period,
-                         self._force_box, self._acc, self._stats)
+                         self._force_box(), self._acc, self._stats)
             else:
                 bgk_step(self._f, self._g, 1.0 / tau, self._omega_m, self._stats)
+            if self.walls:
+                wall_step(self._f, self._g, self._rect - self._shift, "x" in self.walls,
+                          self._wall_velocity(), tau, self._omega_m, self._eps, self._ids,
+                          self._centres, self._vels, self._omegas, self._period, self._acc,
+                          self._wacc, self._window)
             if self._body_force.any():
                 add_body_force(self._g, self._body_force)
             self._f, self._g = self._g, self._f
             t1 = time.perf_counter()
             ts["kernel"] += t1 - t0
-            if self.n_particles:
+            if self.n_particles or self.walls:
                 self._fold_forces()
+            if self.walls:
+                self._book_wall_step(self._wacc.sum(axis=0))
             t2 = time.perf_counter()
             ts["forces"] += t2 - t1
             self.step_count += 1
@@ -393,15 +425,53 @@ class ParallelFluid:
         self._forces_reduced = False
 
     def _reduced_forces(self):
-        """(N, 6) full force/torque of the last step: one ``Allreduce`` (collective)."""
+        """(N, 6) particle force/torque of the last step, summed over ranks with this rank's
+        share of the platen forces in the same ``Allreduce`` (collective)."""
         if not self._forces_reduced:
             from mpi4py import MPI
             t0 = time.perf_counter()
-            self.comm.Allreduce(MPI.IN_PLACE, self._partial_force, op=MPI.SUM)
-            self._particle_force = self._partial_force
+            buf = np.concatenate([self._partial_force.ravel(), self._platen_force.ravel()])
+            self.comm.Allreduce(MPI.IN_PLACE, buf, op=MPI.SUM)
+            self._particle_force = buf[:-12].reshape(-1, 6)
+            self._platen_force_total = buf[-12:].reshape(4, 3)
             self._forces_reduced = True
             self.time_split["forces"] += time.perf_counter() - t0
         return self._particle_force
+
+    def _force_box(self):
+        """``x0, x1, y0, y1`` (local) of the cells whose forces the bulk kernel sums: the
+        owned cells inside the fluid rectangle's interior (the perimeter is the wall pass's,
+        as in :class:`lbm.solver.FluidSolver`)."""
+        nx, ny, _ = self.shape
+        i0, i1, j0, j1 = self._rect
+        box = np.array([i0 + 1, i1, j0 + 1, j1]) if self.walls else np.array([0, nx, 0, ny])
+        if "x" not in self.walls:
+            box[:2] = (0, nx)
+        local = box - self._shift
+        lo = np.maximum(local[0::2], self._window[0::2])
+        hi = np.maximum(np.minimum(local[1::2], self._window[1::2]), lo)
+        return np.array([lo[0], hi[0], lo[1], hi[1]], dtype=np.int64)
+
+    # ---- hooks of lbm.platen_motion.PlatenMotion -------------------------------------------
+    def _mean_density_lu(self):
+        from mpi4py import MPI
+        rho = self._owned_moments()[0]
+        return self.comm.allreduce(float(rho.sum()), op=MPI.SUM) / float(np.prod(self.shape))
+
+    def _move_rectangle(self, new_rect, v_lu):
+        """Cover / uncover the owned cells, x platens first, then y platens, each after a full
+        halo exchange (a refilled cell next to a block face reads its neighbour's density
+        from the ghost layer), as one :func:`lbm.walls.move_rectangle` call does serially."""
+        x_first = self._rect.copy()
+        x_first[:2] = new_rect[:2]
+        for target in (x_first, np.asarray(new_rect, dtype=np.int64)):
+            if np.array_equal(target, self._rect):
+                continue
+            self.exchange(full=True)
+            local = self._rect - self._shift
+            move_rectangle(self._f, local, target - self._shift, v_lu, self._strip,
+                           self._window)
+            self._rect = target.copy()
 
     def _check(self):
         """Global instability check; every rank raises if any rank's statistics are bad."""
@@ -432,25 +502,52 @@ class ParallelFluid:
         """(N, 6) lattice force and torque (what the kernel sums), last step (collective)."""
         return self._reduced_forces().copy()
 
+    def platen_forces_si(self):
+        """(4, 3) N: fluid force on each platen, last step (collective; see
+        :meth:`lbm.solver.FluidSolver.platen_forces_si`)."""
+        self._reduced_forces()
+        return self.units.force_to_si(self._platen_force_total.copy())
+
     def _owned_moments(self):
         rho, u = moments(self._f, self._body_force)
         s = self.owned_slice
         return rho[s], u[s]
 
-    def fluid_mass_lu(self):
-        """Global lattice mass (``Allreduce`` of the owned cells' sums)."""
+    def fluid_cells(self):
+        """Local index ``(slice_z, slice_y, slice_x)`` of this rank's owned cells between the
+        platens (all owned cells without platens; possibly empty)."""
+        lo = np.maximum(self._rect[0::2] - self._shift[0::2], self._window[0::2])
+        hi = np.maximum(np.minimum(self._rect[1::2] + 1 - self._shift[0::2],
+                                   self._window[1::2]), lo)
+        return (slice(None), slice(lo[1], hi[1]), slice(lo[0], hi[0]))
+
+    def _allreduce(self, values):
+        """Sum of ``values`` (sequence of floats) over the ranks, as an array."""
         from mpi4py import MPI
-        rho, _ = self._owned_moments()
-        return float(self.comm.allreduce(float(rho.sum()), op=MPI.SUM))
+        out = np.array(values, dtype=np.float64)
+        self.comm.Allreduce(MPI.IN_PLACE, out, op=MPI.SUM)
+        return out
+
+    def fluid_mass_lu(self):
+        """Lattice mass between the platens (of the whole lattice without platens) minus the
+        strip books, as :meth:`lbm.solver.FluidSolver.fluid_mass_lu` (collective)."""
+        rho = moments(self._f, self._body_force)[0][self.fluid_cells()]
+        return float(self._allreduce([rho.sum() - self._strip.sum()])[0])
 
     def fluid_momentum_lu(self):
-        """(3,) global lattice momentum (``Allreduce``)."""
-        from mpi4py import MPI
-        rho, u = self._owned_moments()
-        mine = (rho[..., None] * u).sum(axis=(0, 1, 2))
-        out = np.empty(3)
-        self.comm.Allreduce(mine, out, op=MPI.SUM)
-        return out
+        """(3,) lattice momentum of the fluid cells between the platens (collective)."""
+        rho, u = moments(self._f, self._body_force)
+        s = self.fluid_cells()
+        return self._allreduce((rho[s][..., None] * u[s]).sum(axis=(0, 1, 2)))
+
+    def mean_pressure_si(self):
+        """Mean pore pressure between the platens, Pa, weighted by the fluid fraction as in
+        :meth:`lbm.solver.FluidSolver.mean_pressure_si` (collective)."""
+        s = self.fluid_cells()
+        rho = moments(self._f, self._body_force)[0][s]
+        phi = 1.0 - self._eps[(slice(None),) + s].astype(np.float64).sum(axis=0)
+        num, den = self._allreduce([((rho - 1.0) * phi).sum(), phi.sum()])
+        return float(self.units.pressure_to_si(CS2 * num / den))
 
     def gather(self, local, root=0):
         """Assemble a global ``(..., nz, ny, nx)`` array on ``root`` from each rank's owned part
@@ -479,3 +576,63 @@ class ParallelFluid:
         u = moments(self._f, self._body_force)[1]
         g = self.gather(np.moveaxis(u, -1, 0), root)
         return None if g is None else self.units.velocity_to_si(np.moveaxis(g, 0, -1))
+
+    def density_lu(self, root=0):
+        """Global ``(nz, ny, nx)`` lattice density on ``root``, None elsewhere (collective)."""
+        return self.gather_density_lu(root)
+
+    def velocity_si(self, root=0):
+        """Global ``(nz, ny, nx, 3)`` velocity (m/s) on ``root``, None elsewhere."""
+        return self.gather_velocity_si(root)
+
+    def pressure_si(self, root=0):
+        """Global ``(nz, ny, nx)`` pressure relative to the reference (Pa) on ``root``."""
+        rho = self.gather_density_lu(root)
+        return None if rho is None else self.units.density_lu_to_pressure_si(rho)
+
+    def solid_fraction(self, root=0):
+        """Global ``(nz, ny, nx)`` particle covering fraction on ``root``, None elsewhere."""
+        return self.gather(self._eps.astype(np.float64).sum(axis=0), root)
+
+    # ---- checkpoint -----------------------------------------------------------------------
+    def state(self, root=0):
+        """Checkpoint of the whole lattice on ``root`` (None elsewhere; collective), in the
+        format of :meth:`lbm.solver.FluidSolver.state`: global arrays and books, so it
+        restarts on any number of ranks, or serially."""
+        forces = self._reduced_forces()
+        strip = self._allreduce(self._strip)
+        f, eps, ids = (self.gather(a, root) for a in (self._f, self._eps, self._ids))
+        if self.rank != root:
+            return None
+        centres, vels, omegas, radii = self._particles_lu
+        d = {"f": f, "eps": eps, "ids": ids, "centres": centres, "vels": vels,
+             "omegas": omegas, "radii": radii, "rect": self._rect, "strip": strip,
+             "platen_lu": self._platen_lu, "platen_v_lu": self._platen_v_lu,
+             "body_force": self._body_force, "particle_force": forces,
+             "platen_force": self._platen_force_total}
+        d = {k: np.array(v, copy=True) for k, v in d.items()}
+        d["step_count"] = np.array(self.step_count)
+        return d
+
+    def load_state(self, d):
+        """Restore a :meth:`state` dict (or a :class:`lbm.solver.FluidSolver` one) of the same
+        global shape and precision, on every rank (collective)."""
+        nx, ny, nz = self.shape
+        if d["f"].shape != (Q, nz, ny, nx) or d["f"].dtype != self._f.dtype:
+            raise ValueError(f"state populations {d['f'].shape} {d['f'].dtype} do not match "
+                             f"this lattice {(Q, nz, ny, nx)} {self._f.dtype}")
+        self.set_populations(d["f"])
+        self._set_particle_arrays(d["centres"], d["vels"], d["omegas"], d["radii"])
+        self._rect = np.array(d["rect"], dtype=np.int64)
+        self._strip = np.array(d["strip"], float) if self._keeps_books else np.zeros(4)
+        self._platen_lu = np.array(d["platen_lu"], float)
+        self._platen_v_lu = np.array(d["platen_v_lu"], float)
+        self._body_force = np.array(d["body_force"], float)
+        self._partial_force = np.array(d["particle_force"], float)
+        self._particle_force = self._partial_force
+        self._platen_force = np.array(d["platen_force"], float)
+        self._platen_force_total = self._platen_force
+        self._forces_reduced = True
+        if not self._keeps_books:
+            self._platen_force = np.zeros((4, 3))
+        self.step_count = int(d["step_count"])

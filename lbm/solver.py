@@ -13,7 +13,6 @@ instability check. Forces on particles and platens are those of the last step.
 
 import contextlib
 import time
-from dataclasses import dataclass, field
 
 import numba
 import numpy as np
@@ -23,8 +22,9 @@ from lbm.fields import add_body_force, moments, set_equilibrium
 from lbm.kernels.bgk import bgk_step
 from lbm.kernels.psm import psm_step
 from lbm.lattice import CS2, Q
+from lbm.platen_motion import PlatenMotion, PlatenState  # noqa: F401  (PlatenState: public here)
 from lbm.solids import map_spheres
-from lbm.walls import fluid_rectangle, move_rectangle, strip_offsets, wall_step
+from lbm.walls import move_rectangle, wall_step
 
 MAGIC = 3.0 / 16.0
 #: z planes are split into this many chunks for the force sums (see psm_step)
@@ -33,41 +33,6 @@ FORCE_CHUNKS = 8
 SERIAL_CELLS = 32768
 _PRECISIONS = {"fp64": np.float64, "fp32": np.float32}
 _WALLS = {True: "xy", False: "", "xy": "xy", "y": "y", "": ""}
-
-
-@dataclass(frozen=True)
-class PlatenState:
-    """Positions and velocities of the four platens, SI.
-
-    Attributes
-    ----------
-    position : (4,) float
-        x-min, x-max (x coordinates, m), y-min, y-max (y coordinates, m) of the platens.
-    velocity : (4,) float
-        Normal velocity of each platen, m/s, signed along +x (x platens) or +y (y platens).
-    sliding : (4, 3) float or None
-        Optional in-plane (tangential) velocity of each platen, m/s; its normal component
-        is ignored. Default: no sliding.
-    """
-
-    position: np.ndarray
-    velocity: np.ndarray
-    sliding: np.ndarray = field(default=None)
-
-    def __post_init__(self):
-        for name in ("position", "velocity"):
-            v = np.asarray(getattr(self, name), dtype=np.float64)
-            if v.shape != (4,) or not np.isfinite(v).all():
-                raise ValueError(f"PlatenState.{name} must be 4 finite numbers "
-                                 "(x-min, x-max, y-min, y-max), got {v!r}")
-            object.__setattr__(self, name, v)
-        s = np.zeros((4, 3)) if self.sliding is None else np.asarray(self.sliding, float)
-        if s.shape != (4, 3) or not np.isfinite(s).all():
-            raise ValueError("PlatenState.sliding must be (4, 3) finite velocities or None")
-        object.__setattr__(self, "sliding", s)
-        if self.position[0] >= self.position[1] or self.position[2] >= self.position[3]:
-            raise ValueError(f"PlatenState.position {self.position} must satisfy "
-                             "x-min < x-max and y-min < y-max")
 
 
 @contextlib.contextmanager
@@ -101,7 +66,7 @@ def particles_to_lu(units, origin, positions, velocities, omegas, radii):
             units.angular_velocity_to_lu(om), units.length_to_lu(rad))
 
 
-class FluidSolver:
+class FluidSolver(PlatenMotion):
     """D3Q15 lattice-Boltzmann fluid with partially saturated spheres and platens.
 
     Parameters
@@ -156,56 +121,20 @@ class FluidSolver:
         self._body_force = np.zeros(3)
         self._set_particle_arrays(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
                                   np.zeros(0))
-        self._platen_force = np.zeros((4, 3))
         self.step_count = 0
         self.time_split = {"kernel": 0.0, "mapping": 0.0, "forces": 0.0}
-        self._rect = np.array([0, nx - 1, 0, ny - 1], dtype=np.int64)
-        self._strip = np.zeros(4)
-        self._platen_lu = np.array([-0.5, nx - 0.5, -0.5, ny - 0.5])
-        self._platen_v_lu = np.zeros((4, 3))
-        if self.walls:
-            lo = self.origin[:2] + units.dx
-            hi = self.origin[:2] + (np.array([nx, ny]) - 1) * units.dx
-            self.set_platens(PlatenState(position=[lo[0], hi[0], lo[1], hi[1]],
-                                         velocity=np.zeros(4)))
+        self._window = np.array([0, nx, 0, ny], dtype=np.int64)
+        self._init_platens()
 
     # ---- set-up ---------------------------------------------------------------------------
-    def set_platens(self, platens):
-        """Place the platens (SI :class:`PlatenState`); cells they sweep are covered/refilled.
+    # ---- hooks of lbm.platen_motion.PlatenMotion -------------------------------------------
+    _keeps_books = True
 
-        Before the first step this initialises the platens: the strip books are set to the
-        fluid the lattice holds (or lacks) between its faces and the platens. Later calls
-        move the platens: cells they sweep are covered or refilled (mass kept in the
-        books). Between calls the platens advance by ``velocity * dt`` every step; the
-        fluid feels the platens' motion through their velocity (moving-wall term), so keep
-        positions and velocities consistent.
-        """
-        if not self.walls:
-            raise ValueError("set_platens needs walls=True or 'y'; this solver is periodic")
-        u = self.units
-        pos_lu = np.empty(4)
-        pos_lu[:2] = u.length_to_lu(platens.position[:2] - self.origin[0]) - 0.5
-        pos_lu[2:] = u.length_to_lu(platens.position[2:] - self.origin[1]) - 0.5
-        v_lu = u.velocity_to_lu(platens.sliding.copy())
-        v_lu[:2, 0] = u.velocity_to_lu(platens.velocity[:2])
-        v_lu[2:, 1] = u.velocity_to_lu(platens.velocity[2:])
-        if "x" not in self.walls:
-            pos_lu[:2] = (-0.5, self.shape[0] - 0.5)
-            v_lu[:2] = 0.0
-        new_rect = fluid_rectangle(pos_lu, self.shape, xwall="x" in self.walls)
-        if self.step_count == 0:
-            self._rect = new_rect
-            rho = moments(self._f, np.zeros(3))[0]
-            i0, i1, j0, j1 = new_rect
-            area = np.array([(j1 - j0 + 1), (j1 - j0 + 1), (i1 - i0 + 1), (i1 - i0 + 1)])
-            s = strip_offsets(pos_lu, new_rect) * area * self.shape[2]
-            if "x" not in self.walls:
-                s[:2] = 0.0
-            self._strip = s * rho.mean()
-        else:
-            move_rectangle(self._f, self._rect, new_rect, v_lu, self._strip)
-        self._platen_lu = pos_lu
-        self._platen_v_lu = v_lu
+    def _mean_density_lu(self):
+        return moments(self._f, np.zeros(3))[0].mean()
+
+    def _move_rectangle(self, new_rect, v_lu):
+        move_rectangle(self._f, self._rect, new_rect, v_lu, self._strip, self._window)
 
     def set_particles(self, positions, velocities, omegas, radii):
         """Set the particles (SI arrays (N,3), (N,3), (N,3), (N,)) and re-map the solids."""
@@ -274,7 +203,7 @@ class FluidSolver:
                 wall_step(self._f, self._g, self._rect, "x" in self.walls,
                           self._wall_velocity(), tau, self._omega_m, self._eps, self._ids,
                           self._centres, self._vels, self._omegas, self._period, self._acc,
-                          self._wacc)
+                          self._wacc, self._window)
             if self._body_force.any():
                 add_body_force(self._g, self._body_force)
             self._f, self._g = self._g, self._f
@@ -282,46 +211,10 @@ class FluidSolver:
             self.time_split["kernel"] += t1 - t0
             self._particle_force = self._acc.sum(axis=0)
             if self.walls:
-                w = self._wacc.sum(axis=0)
-                self._strip += w[:, 0]
-                self._platen_force = w[:, 1:4] * self._area_ratio()[:, None]
-                self._advance_platens()
+                self._book_wall_step(self._wacc.sum(axis=0))
             self.time_split["forces"] += time.perf_counter() - t1
             self.step_count += 1
             check_stats(self._stats, self.step_count, self.mach_limit, self._f)
-
-    def _wall_velocity(self):
-        """Platen velocities for the moving-wall term, (4, 3) lattice units.
-
-        The lattice fluid column between two platens has the lattice length
-        ``L_lat = i1 - i0 + 1`` (halfway bounce-back at the lattice faces), the physical
-        one ``L = x_max - x_min``. For the lattice density to follow the physical volume
-        (``rho V = const``), the column must be compressed at the physical strain rate, so
-        the normal velocity in the moving-wall term is scaled by ``L_lat / L`` (a factor
-        ``1 + O(1/L)``; the platen positions advance with the true velocity).
-        """
-        v = self._platen_v_lu.copy()
-        i0, i1, j0, j1 = self._rect
-        p = self._platen_lu
-        if "x" in self.walls:
-            v[:2, 0] *= (i1 - i0 + 1) / (p[1] - p[0])
-        v[2:, 1] *= (j1 - j0 + 1) / (p[3] - p[2])
-        return v
-
-    def _area_ratio(self):
-        """(4,) physical / lattice area of each platen (the transverse lengths' ratio)."""
-        i0, i1, j0, j1 = self._rect
-        p = self._platen_lu
-        rx = (p[1] - p[0]) / (i1 - i0 + 1) if "x" in self.walls else 1.0
-        ry = (p[3] - p[2]) / (j1 - j0 + 1)
-        return np.array([ry, ry, rx, rx])
-
-    def _advance_platens(self):
-        v = self._platen_v_lu
-        self._platen_lu += np.array([v[0, 0], v[1, 0], v[2, 1], v[3, 1]])
-        new_rect = fluid_rectangle(self._platen_lu, self.shape, xwall="x" in self.walls)
-        if not np.array_equal(new_rect, self._rect):
-            move_rectangle(self._f, self._rect, new_rect, v, self._strip)
 
     # ---- results --------------------------------------------------------------------------
     def particle_forces_si(self):
@@ -340,12 +233,6 @@ class FluidSolver:
         the platen's physical / lattice area (its lattice face spans whole cells).
         """
         return self.units.force_to_si(self._platen_force.copy())
-
-    def platen_positions_si(self):
-        """(4,) m: current platen positions (x-min, x-max, y-min, y-max)."""
-        u = self.units
-        p = u.length_to_si(self._platen_lu + 0.5)
-        return p + np.repeat(self.origin[:2], 2)
 
     def fluid_cells(self):
         """Index ``(slice_z, slice_y, slice_x)`` of the fluid cells between the platens."""
@@ -378,15 +265,6 @@ class FluidSolver:
         rho, u = moments(self._f, self._body_force)
         s = self.fluid_cells()
         return (rho[s][..., None] * u[s]).sum(axis=(0, 1, 2))
-
-    def pore_volume_si(self):
-        """Volume between the platens, m^3 (box volume if periodic)."""
-        p = self.platen_positions_si()
-        nx, ny, nz = self.shape
-        dx = self.units.dx
-        lx = p[1] - p[0] if "x" in self.walls else nx * dx
-        ly = p[3] - p[2] if "y" in self.walls else ny * dx
-        return lx * ly * nz * dx
 
     def mean_pressure_si(self):
         """Mean pore pressure inside the platens relative to the reference, Pa.

@@ -161,7 +161,7 @@ def _update_range(f, g, z, y, x0, x1, rect, xwall, vw, tau, omega_m, eps, ids, c
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
 def wall_step(f, g, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels, omegas, period, acc,
-              wacc):
+              wacc, window):
     """Redo the update of the perimeter cells of the fluid rectangle with the platens.
 
     Call after the bulk kernel of the same step (same ``f``, ``g``, ``acc``; forces of
@@ -171,7 +171,8 @@ def wall_step(f, g, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels, omeg
     Parameters
     ----------
     rect : (4,) int64
-        ``i0, i1, j0, j1`` from :func:`fluid_rectangle` (``0, nx-1`` if x is periodic).
+        ``i0, i1, j0, j1`` from :func:`fluid_rectangle` (``0, nx-1`` if x is periodic), in
+        the indices of ``f``; it may reach beyond ``f`` (a block of a decomposed lattice).
     xwall : bool
         True if x is bounded by the x platens, False if x is periodic (y platens only).
     vw : (4, 3) float64
@@ -179,11 +180,16 @@ def wall_step(f, g, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels, omeg
     wacc : (nz, 4, 4) float64, out
         Per z plane and platen: injected mass, force x, y, z on the platen (lattice units,
         relative to the reference pressure).
+    window : (4,) int64
+        ``x0, x1, y0, y1``: only perimeter cells with ``x0 <= x < x1``, ``y0 <= y < y1`` are
+        updated (the whole array on one process, the owned cells of a block otherwise).
     Other parameters as in :func:`lbm.kernels.psm.psm_step`.
     """
     nx = f.shape[3]
     nz = f.shape[1]
     i0, i1, j0, j1 = rect[0], rect[1], rect[2], rect[3]
+    x0, x1 = max(i0, window[0]), min(i1 + 1, window[1])
+    left, right = window[0] <= i0 < window[1], window[0] <= i1 < window[1]
     wacc[:] = 0.0
     nchunk = acc.shape[0]
     for c in prange(nchunk):
@@ -192,15 +198,21 @@ def wall_step(f, g, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels, omeg
         sol = np.empty((9, nx))
         for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
             wz = wacc[z]
-            for y in range(j0, j1 + 1):
+            for y in range(max(j0, window[2]), min(j1 + 1, window[3])):
                 if y == j0 or y == j1:
-                    _update_range(f, g, z, y, i0, i1 + 1, rect, xwall, vw, tau, omega_m, eps,
-                                  ids, centres, vels, omegas, period, buf, mom, sol, acc, c, wz)
+                    if x0 < x1:
+                        _update_range(f, g, z, y, x0, x1, rect, xwall, vw, tau, omega_m, eps,
+                                      ids, centres, vels, omegas, period, buf, mom, sol, acc, c,
+                                      wz)
                 elif xwall:
-                    _update_range(f, g, z, y, i0, i0 + 1, rect, xwall, vw, tau, omega_m, eps,
-                                  ids, centres, vels, omegas, period, buf, mom, sol, acc, c, wz)
-                    _update_range(f, g, z, y, i1, i1 + 1, rect, xwall, vw, tau, omega_m, eps,
-                                  ids, centres, vels, omegas, period, buf, mom, sol, acc, c, wz)
+                    if left:
+                        _update_range(f, g, z, y, i0, i0 + 1, rect, xwall, vw, tau, omega_m,
+                                      eps, ids, centres, vels, omegas, period, buf, mom, sol,
+                                      acc, c, wz)
+                    if right:
+                        _update_range(f, g, z, y, i1, i1 + 1, rect, xwall, vw, tau, omega_m,
+                                      eps, ids, centres, vels, omegas, period, buf, mom, sol,
+                                      acc, c, wz)
 
 
 @njit(cache=True)
@@ -244,7 +256,41 @@ def refill_cell(f, z, y, x, ys, xs, ux, uy):
 
 
 @njit(cache=True)
-def move_rectangle(f, rect, new_rect, vw, strip):
+def _cover_column(f, x, rect, window):
+    """Mass of the column ``x`` of the rectangle inside ``window`` (0 if ``x`` is outside)."""
+    if not window[0] <= x < window[1]:
+        return 0.0
+    return column_mass(f, x, max(rect[2], window[2]), min(rect[3], window[3] - 1))
+
+
+@njit(cache=True)
+def _cover_row(f, y, rect, window):
+    """Mass of the row ``y`` of the rectangle inside ``window`` (0 if ``y`` is outside)."""
+    if not window[2] <= y < window[3]:
+        return 0.0
+    return row_mass(f, y, max(rect[0], window[0]), min(rect[1], window[1] - 1))
+
+
+@njit(cache=True)
+def _refill_column(f, x, xs, rect, window, vw, strip, w):
+    """Refill the column ``x`` of the rectangle inside ``window`` from column ``xs``."""
+    if window[0] <= x < window[1]:
+        for z in range(f.shape[1]):
+            for y in range(max(rect[2], window[2]), min(rect[3] + 1, window[3])):
+                strip[w] += refill_cell(f, z, y, x, y, xs, vw[w, 0], vw[w, 1])
+
+
+@njit(cache=True)
+def _refill_row(f, y, ys, rect, window, vw, strip, w):
+    """Refill the row ``y`` of the rectangle inside ``window`` from row ``ys``."""
+    if window[2] <= y < window[3]:
+        for z in range(f.shape[1]):
+            for x in range(max(rect[0], window[0]), min(rect[1] + 1, window[1])):
+                strip[w] += refill_cell(f, z, y, x, ys, x, vw[w, 0], vw[w, 1])
+
+
+@njit(cache=True)
+def move_rectangle(f, rect, new_rect, vw, strip, window):
     """Cover / uncover cells so that ``rect`` becomes ``new_rect``, keeping the mass books.
 
     A covered cell's lattice mass leaves the rectangle and is taken off ``strip[w]``; an
@@ -252,41 +298,37 @@ def move_rectangle(f, rect, new_rect, vw, strip):
     at the platen velocity) and its mass added to ``strip[w]``, so that
     ``lattice mass - sum(strip)`` is unchanged. x platens are moved first, then y platens
     (over the updated x range). ``rect`` (4,) int64 and ``strip`` (4,) are updated in place.
+
+    Only cells inside ``window`` (``x0, x1, y0, y1``, as in :func:`wall_step`) are read or
+    written: the whole array on one process; on a block of a decomposed lattice its owned
+    cells, ``strip`` then books this block's share and a refilled cell next to a block
+    face reads its neighbour from the (freshly exchanged) ghost layer.
     """
-    nz = f.shape[1]
     while rect[0] != new_rect[0]:                      # x-min
         if new_rect[0] > rect[0]:
-            strip[0] -= column_mass(f, rect[0], rect[2], rect[3])
+            strip[0] -= _cover_column(f, rect[0], rect, window)
             rect[0] += 1
         else:
             rect[0] -= 1
-            for z in range(nz):
-                for y in range(rect[2], rect[3] + 1):
-                    strip[0] += refill_cell(f, z, y, rect[0], y, rect[0] + 1, vw[0, 0], vw[0, 1])
+            _refill_column(f, rect[0], rect[0] + 1, rect, window, vw, strip, 0)
     while rect[1] != new_rect[1]:                      # x-max
         if new_rect[1] < rect[1]:
-            strip[1] -= column_mass(f, rect[1], rect[2], rect[3])
+            strip[1] -= _cover_column(f, rect[1], rect, window)
             rect[1] -= 1
         else:
             rect[1] += 1
-            for z in range(nz):
-                for y in range(rect[2], rect[3] + 1):
-                    strip[1] += refill_cell(f, z, y, rect[1], y, rect[1] - 1, vw[1, 0], vw[1, 1])
+            _refill_column(f, rect[1], rect[1] - 1, rect, window, vw, strip, 1)
     while rect[2] != new_rect[2]:                      # y-min
         if new_rect[2] > rect[2]:
-            strip[2] -= row_mass(f, rect[2], rect[0], rect[1])
+            strip[2] -= _cover_row(f, rect[2], rect, window)
             rect[2] += 1
         else:
             rect[2] -= 1
-            for z in range(nz):
-                for x in range(rect[0], rect[1] + 1):
-                    strip[2] += refill_cell(f, z, rect[2], x, rect[2] + 1, x, vw[2, 0], vw[2, 1])
+            _refill_row(f, rect[2], rect[2] + 1, rect, window, vw, strip, 2)
     while rect[3] != new_rect[3]:                      # y-max
         if new_rect[3] < rect[3]:
-            strip[3] -= row_mass(f, rect[3], rect[0], rect[1])
+            strip[3] -= _cover_row(f, rect[3], rect, window)
             rect[3] -= 1
         else:
             rect[3] += 1
-            for z in range(nz):
-                for x in range(rect[0], rect[1] + 1):
-                    strip[3] += refill_cell(f, z, rect[3], x, rect[3] - 1, x, vw[3, 0], vw[3, 1])
+            _refill_row(f, rect[3], rect[3] - 1, rect, window, vw, strip, 3)

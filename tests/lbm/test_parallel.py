@@ -1,8 +1,8 @@
 """The lattice decomposed over MPI ranks (lbm.parallel) equals the serial lattice.
 
-Launches ``mpirun`` on ``tests/lbm/mpi_lattice_check.py`` (32 x 32 x 8, 200 steps, perturbed
-Taylor-Green flow; five PSM spheres straddling block faces, the periodic boundaries and a
-block corner). Bounds, checked by the script on rank 0 (see its docstring):
+Periodic lattice: launches ``mpirun`` on ``tests/lbm/mpi_lattice_check.py`` (32 x 32 x 8,
+200 steps, perturbed Taylor-Green flow; five PSM spheres straddling block faces, the periodic
+boundaries and a block corner). Bounds, checked by the script on rank 0 (see its docstring):
 
 * populations bit-identical with y-only decompositions (every owned cell does the serial
   arithmetic), fluid only or with spheres, fp64 BGK and fp32 TRT + body force;
@@ -11,6 +11,12 @@ block corner). Bounds, checked by the script on rank 0 (see its docstring):
   1-ulp fast-math difference; measured ~3e-15 relative); fluid only: bit-identical;
 * particle forces and torques within 1e-13 (exact centres) / 1e-11 (generic centres) of the
   largest, global mass within 1e-13 relative, momentum within 1e-11 of sum |rho u|.
+
+Moving platens: ``tests/lbm/mpi_walls_check.py`` (30 x 36 x 6, 200 steps, four platens moving
+and sliding across block faces, re-placed every 10 steps, five spheres; see its docstring):
+populations bit-identical along y (1e-13 of the largest with x cut), fluid mass (strip books
+summed over ranks) and pore pressure within 1e-13 relative, platen and particle forces within
+1e-12 of the largest; a decomposed checkpoint (and a serial one) continues bit-identically.
 
 Timing (warm numba cache, loaded 2-core machine): about 8 s for 2 ranks, 15-20 s for 4.
 """
@@ -26,14 +32,15 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = Path(__file__).with_name("mpi_lattice_check.py")
+WALLS_SCRIPT = Path(__file__).with_name("mpi_walls_check.py")
 MPIRUN = shutil.which("mpirun")
 
 
-def _launch(ranks, *args, timeout=150):
+def _launch(ranks, *args, timeout=150, script=SCRIPT):
     cmd = [MPIRUN]
     if hasattr(os, "geteuid") and os.geteuid() == 0:
         cmd.append("--allow-run-as-root")
-    cmd += ["--oversubscribe", "-np", str(ranks), sys.executable, str(SCRIPT), *args]
+    cmd += ["--oversubscribe", "-np", str(ranks), sys.executable, str(script), *args]
     env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1",
                OMPI_MCA_rmaps_base_oversubscribe="1",
                OMPI_MCA_mpi_yield_when_idle="1",
@@ -61,7 +68,7 @@ def warm_numba_cache():
     the shared cores (a kernel edit elsewhere invalidates the cache)."""
     import numpy as np
 
-    from lbm.solver import FluidSolver
+    from lbm.solver import FluidSolver, PlatenState
     from lbm.units import UnitConverter
 
     units = UnitConverter.from_tau(dx=2.0**-20, nu=1.0e-6, rho=1000.0, tau=0.8)
@@ -74,6 +81,11 @@ def warm_numba_cache():
         s.set_body_force(np.full(3, 1e-9) if coll == "trt" else np.zeros(3))
         s.step(1)
         s.velocity_si()
+    w = FluidSolver((10, 10, 4), units, walls=True)    # wall pass and node covering
+    w.set_particles([[5 * units.dx] * 3], [[0.0] * 3], [[0.0] * 3], [2 * units.dx])
+    w.step(1)
+    w.set_platens(PlatenState(np.array([2.6, 7.4, 2.6, 7.4]) * units.dx, np.zeros(4)))
+    w.step(1)
 
 
 def test_two_ranks_along_y_are_bit_identical_to_serial():
@@ -95,13 +107,26 @@ def test_four_ranks_along_y_and_two_by_two_match_serial():
             assert first["differing_cells_solid"] == 0, case
 
 
-def test_platens_across_ranks_are_refused_clearly():
+def test_moving_platens_on_two_ranks_are_bit_identical_to_serial():
+    (case,) = _launch(2, script=WALLS_SCRIPT)["cases"]
+    assert case["dims"] == [1, 2] and case["rect_final"] != case["rect_start"]
+    assert case["populations_bitwise_equal"] and case["restart_bitwise_equal"], case
+
+
+def test_moving_platens_on_four_ranks_match_serial():
+    report = _launch(4, "--dims", "1x4,2x2", script=WALLS_SCRIPT)
+    by_dims = {tuple(c["dims"]): c for c in report["cases"]}
+    assert by_dims[1, 4]["populations_bitwise_equal"], by_dims[1, 4]
+    assert by_dims[2, 2]["populations_max_abs_diff"] <= by_dims[2, 2]["bound_populations_abs"]
+
+
+def test_unknown_walls_are_refused_clearly():
     from lbm.parallel import ParallelFluid
     from lbm.units import UnitConverter
 
     units = UnitConverter.from_tau(dx=1e-6, nu=1e-6, rho=1000.0, tau=0.8)
-    with pytest.raises(NotImplementedError, match="platens"):
-        ParallelFluid((16, 16, 4), units, walls=True)
+    with pytest.raises(ValueError, match="walls must be"):
+        ParallelFluid((16, 16, 4), units, walls="z")
 
 
 def test_blocks_cover_the_axis_once_and_default_split_is_along_y():

@@ -1,0 +1,171 @@
+"""Where the platens are, how fast they move, and the fluid mass they hold: one code path
+for the serial lattice (:class:`lbm.solver.FluidSolver`) and the decomposed one
+(:class:`lbm.parallel.ParallelFluid`).
+
+The platen geometry is global and the same on every process: positions and velocities in
+cell-index coordinates of the whole lattice (``_platen_lu``, ``_platen_v_lu``) and the
+fluid rectangle ``_rect`` (global inclusive indices, :func:`lbm.walls.fluid_rectangle`).
+What is per process is the share of the lattice a process updates: the host class says
+which cells through three hooks, and keeps its share of the books:
+
+* ``_strip`` (4,): this process' share of the strip books of :mod:`lbm.walls` (the whole
+  books on one process; on a decomposed lattice rank 0 also holds the initial strips and
+  the global books are the sum over ranks);
+* ``_platen_force`` (4, 3): this process' share of the fluid force on each platen.
+
+Hooks of the host: ``_mean_density_lu()`` (the whole lattice's mean density),
+``_move_rectangle(new_rect, v_lu)`` (cover / uncover the cells of the process' share) and
+the attribute ``_keeps_books`` (this process holds the initial strip books).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lbm.walls import fluid_rectangle, strip_offsets
+
+
+@dataclass(frozen=True)
+class PlatenState:
+    """Positions and velocities of the four platens, SI.
+
+    Attributes
+    ----------
+    position : (4,) float
+        x-min, x-max (x coordinates, m), y-min, y-max (y coordinates, m) of the platens.
+    velocity : (4,) float
+        Normal velocity of each platen, m/s, signed along +x (x platens) or +y (y platens).
+    sliding : (4, 3) float or None
+        Optional in-plane (tangential) velocity of each platen, m/s; its normal component
+        is ignored. Default: no sliding.
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    sliding: np.ndarray = field(default=None)
+
+    def __post_init__(self):
+        for name in ("position", "velocity"):
+            v = np.asarray(getattr(self, name), dtype=np.float64)
+            if v.shape != (4,) or not np.isfinite(v).all():
+                raise ValueError(f"PlatenState.{name} must be 4 finite numbers "
+                                 "(x-min, x-max, y-min, y-max), got {v!r}")
+            object.__setattr__(self, name, v)
+        s = np.zeros((4, 3)) if self.sliding is None else np.asarray(self.sliding, float)
+        if s.shape != (4, 3) or not np.isfinite(s).all():
+            raise ValueError("PlatenState.sliding must be (4, 3) finite velocities or None")
+        object.__setattr__(self, "sliding", s)
+        if self.position[0] >= self.position[1] or self.position[2] >= self.position[3]:
+            raise ValueError(f"PlatenState.position {self.position} must satisfy "
+                             "x-min < x-max and y-min < y-max")
+
+
+class PlatenMotion:
+    """Mixin of the lattice classes with platens (see the module docstring)."""
+
+    def _init_platens(self):
+        """No platens yet (the rectangle is the whole lattice); with walls, platens one cell
+        inside the box faces, at rest."""
+        nx, ny, _ = self.shape
+        self._rect = np.array([0, nx - 1, 0, ny - 1], dtype=np.int64)
+        self._strip = np.zeros(4)
+        self._platen_force = np.zeros((4, 3))
+        self._platen_lu = np.array([-0.5, nx - 0.5, -0.5, ny - 0.5])
+        self._platen_v_lu = np.zeros((4, 3))
+        if self.walls:
+            lo = self.origin[:2] + self.units.dx
+            hi = self.origin[:2] + (np.array([nx, ny]) - 1) * self.units.dx
+            self.set_platens(PlatenState(position=[lo[0], hi[0], lo[1], hi[1]],
+                                         velocity=np.zeros(4)))
+
+    def set_platens(self, platens):
+        """Place the platens (SI :class:`PlatenState`); cells they sweep are
+        covered/refilled.
+
+        Before the first step this initialises the platens: the strip books are set to the
+        fluid the lattice holds (or lacks) between its faces and the platens. Later calls
+        move the platens: cells they sweep are covered or refilled (mass kept in the
+        books). Between calls the platens advance by ``velocity * dt`` every step; the
+        fluid feels the platens' motion through their velocity (moving-wall term), so keep
+        positions and velocities consistent.
+        """
+        if not self.walls:
+            raise ValueError("set_platens needs walls=True or 'y'; this solver is periodic")
+        u = self.units
+        pos_lu = np.empty(4)
+        pos_lu[:2] = u.length_to_lu(platens.position[:2] - self.origin[0]) - 0.5
+        pos_lu[2:] = u.length_to_lu(platens.position[2:] - self.origin[1]) - 0.5
+        v_lu = u.velocity_to_lu(platens.sliding.copy())
+        v_lu[:2, 0] = u.velocity_to_lu(platens.velocity[:2])
+        v_lu[2:, 1] = u.velocity_to_lu(platens.velocity[2:])
+        if "x" not in self.walls:
+            pos_lu[:2] = (-0.5, self.shape[0] - 0.5)
+            v_lu[:2] = 0.0
+        new_rect = fluid_rectangle(pos_lu, self.shape, xwall="x" in self.walls)
+        if self.step_count == 0:
+            self._rect = new_rect
+            rho_mean = self._mean_density_lu()
+            i0, i1, j0, j1 = new_rect
+            area = np.array([(j1 - j0 + 1), (j1 - j0 + 1), (i1 - i0 + 1), (i1 - i0 + 1)])
+            s = strip_offsets(pos_lu, new_rect) * area * self.shape[2]
+            if "x" not in self.walls:
+                s[:2] = 0.0
+            self._strip = s * rho_mean if self._keeps_books else np.zeros(4)
+        else:
+            self._move_rectangle(new_rect, v_lu)
+        self._platen_lu = pos_lu
+        self._platen_v_lu = v_lu
+
+    def _wall_velocity(self):
+        """Platen velocities for the moving-wall term, (4, 3) lattice units.
+
+        The lattice fluid column between two platens has the lattice length
+        ``L_lat = i1 - i0 + 1`` (halfway bounce-back at the lattice faces), the physical
+        one ``L = x_max - x_min``. For the lattice density to follow the physical volume
+        (``rho V = const``), the column must be compressed at the physical strain rate, so
+        the normal velocity in the moving-wall term is scaled by ``L_lat / L`` (a factor
+        ``1 + O(1/L)``; the platen positions advance with the true velocity).
+        """
+        v = self._platen_v_lu.copy()
+        i0, i1, j0, j1 = self._rect
+        p = self._platen_lu
+        if "x" in self.walls:
+            v[:2, 0] *= (i1 - i0 + 1) / (p[1] - p[0])
+        v[2:, 1] *= (j1 - j0 + 1) / (p[3] - p[2])
+        return v
+
+    def _area_ratio(self):
+        """(4,) physical / lattice area of each platen (the transverse lengths' ratio)."""
+        i0, i1, j0, j1 = self._rect
+        p = self._platen_lu
+        rx = (p[1] - p[0]) / (i1 - i0 + 1) if "x" in self.walls else 1.0
+        ry = (p[3] - p[2]) / (j1 - j0 + 1)
+        return np.array([ry, ry, rx, rx])
+
+    def _book_wall_step(self, w):
+        """After a step: book this process' wall sums ``w`` (4, 4: injected mass, force x,
+        y, z per platen), then advance the platens by one step of their velocity."""
+        self._strip += w[:, 0]
+        self._platen_force = w[:, 1:4] * self._area_ratio()[:, None]
+        v = self._platen_v_lu
+        self._platen_lu += np.array([v[0, 0], v[1, 0], v[2, 1], v[3, 1]])
+        new_rect = fluid_rectangle(self._platen_lu, self.shape, xwall="x" in self.walls)
+        if not np.array_equal(new_rect, self._rect):
+            self._move_rectangle(new_rect, v)
+
+    def platen_positions_si(self):
+        """(4,) m: current platen positions (x-min, x-max, y-min, y-max)."""
+        u = self.units
+        p = u.length_to_si(self._platen_lu + 0.5)
+        return p + np.repeat(self.origin[:2], 2)
+
+    def pore_volume_si(self):
+        """Volume between the platens, m^3 (box volume if periodic)."""
+        p = self.platen_positions_si()
+        nx, ny, nz = self.shape
+        dx = self.units.dx
+        lx = p[1] - p[0] if "x" in self.walls else nx * dx
+        ly = p[3] - p[2] if "y" in self.walls else ny * dx
+        return lx * ly * nz * dx
