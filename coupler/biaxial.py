@@ -82,8 +82,9 @@ class Recorder:
         while self.pending and eps["axial"] >= self.pending[0] - 1e-12:
             self.pending.pop(0)
             self.h5.write_snapshot({**particles, "stress": sigma_p}, eps["axial"], platens.time)
-            write_particles_vtk(self.vtk_dir / f"snapshot_{eps['axial']:.4f}.vtk",
-                                {**particles, "stress": sigma_p})
+            if self.vtk_dir is not None:     # None: an MPI rank that does not write
+                write_particles_vtk(self.vtk_dir / f"snapshot_{eps['axial']:.4f}.vtk",
+                                    {**particles, "stress": sigma_p})
         self.bar.n = min(eps["axial"], self.bar.total)
         self.bar.set_postfix_str(f"q/p' {row['ratio']:.3f} p' {row['p']:.3g} Pa "
                                  f"I {inertial:.1e}")

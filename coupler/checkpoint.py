@@ -37,14 +37,19 @@ def checkpoint_dir(output: Path) -> Path:
 
 
 def write_checkpoint(directory: Path, lmp, solver, platens: Platens, progress: dict) -> None:
-    """Write a checkpoint atomically (see the module docstring)."""
+    """Write a checkpoint atomically (see the module docstring). On several MPI ranks this is
+    collective: LIGGGHTS writes its restart file from rank 0, the lattice state is gathered
+    there (a global state, :meth:`lbm.parallel.ParallelFluid.state`) and rank 0 writes it."""
     directory.mkdir(parents=True, exist_ok=True)
     tmp_restart = directory / (DEM_FILE + ".tmp")
     lmp.command(f"write_restart {tmp_restart}")
+    state = solver.state()
+    if lmp.rank != 0:
+        return
     tmp_state = directory / (STATE_FILE + ".tmp")
     with h5py.File(tmp_state, "w") as h5:
         lattice = h5.create_group("lattice")
-        for key, value in solver.state().items():
+        for key, value in state.items():
             lattice.create_dataset(key, data=value)
         g = h5.create_group("platens")
         for name in NAMES:

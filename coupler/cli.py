@@ -14,8 +14,14 @@ import sys
 from pathlib import Path
 
 _SERIAL_ONLY = ("prepare", "biaxial", "bvalue", "compare", "demo")
-"""Subcommands that run on one MPI rank only (the lattice decomposition of lbm/parallel.py
-does not yet carry the platens or LIGGGHTS)."""
+"""Subcommands that run on one MPI rank only; ``biaxial --mode coupled`` is the exception
+(LIGGGHTS and the decomposed lattice on all ranks, :mod:`coupler.coupled_run`)."""
+
+
+def _print_json_once(obj: dict) -> None:
+    """Print the summary on MPI rank 0 only (every rank of a parallel run has it)."""
+    if os.environ.get("OMPI_COMM_WORLD_RANK", os.environ.get("PMI_RANK", "0")) == "0":
+        _print_json(obj)
 
 
 def _print_json(obj: dict) -> None:
@@ -100,7 +106,7 @@ def _cmd_biaxial(args: argparse.Namespace) -> int:
 
         summary = run_biaxial(config, mode=args.mode)
     if args.json:
-        _print_json(summary)
+        _print_json_once(summary)
     return 0
 
 
@@ -238,10 +244,11 @@ def main(argv: list[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     ranks = int(os.environ.get("OMPI_COMM_WORLD_SIZE", os.environ.get("PMI_SIZE", "1")))
-    if ranks > 1 and args.command in _SERIAL_ONLY:
-        print(f"demlbm {args.command}: started on {ranks} MPI ranks, but coupled and DEM runs "
-              "use one rank today (every rank would run the same case and write the same "
-              "files); run it without mpirun. What runs in parallel: docs/cluster.md",
+    parallel = args.command == "biaxial" and args.mode == "coupled"
+    if ranks > 1 and args.command in _SERIAL_ONLY and not parallel:
+        print(f"demlbm {args.command}: started on {ranks} MPI ranks, but only 'biaxial --mode "
+              "coupled' runs on several ranks (every rank would run the same case and write "
+              "the same files); run it without mpirun. What runs in parallel: docs/cluster.md",
               file=sys.stderr)
         return 2
     try:

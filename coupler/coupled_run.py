@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,6 +40,17 @@ from lbm.lattice import CS2
 from lbm.solver import FluidSolver
 from lbm.units import UnitConverter
 
+
+def world_comm():
+    """``MPI.COMM_WORLD`` when started by mpirun on several ranks, else None (no MPI)."""
+    ranks = int(os.environ.get("OMPI_COMM_WORLD_SIZE", os.environ.get("PMI_SIZE", "1")))
+    if ranks <= 1:
+        return None
+    from mpi4py import MPI
+
+    return MPI.COMM_WORLD
+
+
 SERVO_INTEGRAL_CROSSINGS = 5.0
 """Integral time of the stress-controlled platens in coupled runs, in acoustic crossing
 times of the specimen: without it the servo lags the axial platens by a stress error of
@@ -54,6 +66,7 @@ class CoupledRun:
     units: UnitConverter
     plan: TimeStepPlan
     solver: FluidSolver
+    """Or :class:`lbm.parallel.ParallelFluid` on several MPI ranks."""
     stepper: CoupledStepper
     initial_pore_pressure: float
     """Pressure the fluid was introduced at, Pa (relative to the reference density)."""
@@ -133,7 +146,9 @@ def open_coupled_run(config: Config, log_path: Path, *, compressibility: float |
         shape, origin = tuple(progress["lattice_shape"]), tuple(progress["lattice_origin"])
     else:
         shape, origin = lattice_box(config, packing.walls, axial_strain)
-    dem = open_dem_run(config, log_path, packing, restart=restart)
+    comm = world_comm()
+    dem = open_dem_run(config, log_path, packing, restart=restart, comm=comm,
+                       processors=None if comm is None else (1, comm.Get_size(), 1))
     dem.lmp.timestep = plan.dem_dt
     dem.lmp.enable_hydrodynamics()
     if lattice_state is None:
@@ -141,7 +156,7 @@ def open_coupled_run(config: Config, log_path: Path, *, compressibility: float |
         # at rest, so the first control sees the particles' real force (not zero). A
         # restart takes the forces from the checkpoint instead.
         dem.platens.advance(1, control=False)
-    solver = make_solver(config, units, shape, origin)
+    solver = make_solver(config, units, shape, origin, comm)
     u0 = config.coupling.initial_pore_pressure
     if lattice_state is None:
         rho0 = 1.0 + units.pressure_to_lu(u0) / CS2

@@ -121,10 +121,14 @@ class CoupledStepper:
         """
         t0 = time.perf_counter()
         lmp, solver, sec = self.lmp, self.solver, self.timer.seconds
-        positions = np.array(lmp.positions())
-        velocities = np.array(lmp.velocities())
-        omegas = np.array(lmp.angular_velocities())
-        radii = np.array(lmp.radii())
+        if lmp.ranks > 1:   # every rank maps all particles (by ID): see deliver below
+            positions, velocities, omegas, radii = (lmp.by_id(n)
+                                                    for n in ("x", "v", "omega", "radius"))
+        else:
+            positions = np.array(lmp.positions())
+            velocities = np.array(lmp.velocities())
+            omegas = np.array(lmp.angular_velocities())
+            radii = np.array(lmp.radii())
         t1 = time.perf_counter()
         solver.set_platens(platen_state)
         solver.set_particles(positions, velocities, omegas, radii)
@@ -135,7 +139,11 @@ class CoupledStepper:
         t3 = time.perf_counter()
         forces[:, 2] = 0.0  # monolayer: no out-of-plane force ...
         torques[:, :2] = 0.0  # ... and no in-plane torque
-        lmp.set_hydrodynamics(forces, torques)
+        if lmp.ranks > 1:   # the full (rank-summed) force of every particle, to its owner
+            lmp.set_hydrodynamics_by_id(np.arange(1, len(forces) + 1), forces, torques,
+                                        missing="ignore")
+        else:
+            lmp.set_hydrodynamics(forces, torques)
         t4 = time.perf_counter()
         if control is not None:
             control()

@@ -104,9 +104,18 @@ def fluid_normal_forces(solver: FluidSolver, platens: Platens) -> dict[str, floa
     }
 
 
-def make_solver(config: Config, units: UnitConverter, shape, origin) -> FluidSolver:
-    """The run's :class:`lbm.solver.FluidSolver` on the box of :func:`lattice_box`."""
-    solver = FluidSolver(shape=shape, units=units, origin=origin, precision="fp64", walls=True)
+def make_solver(config: Config, units: UnitConverter, shape, origin, comm=None):
+    """The run's lattice on the box of :func:`lattice_box`: :class:`lbm.solver.FluidSolver`,
+    or with ``comm`` (mpi4py, several ranks) :class:`lbm.parallel.ParallelFluid` cut into
+    y blocks, one per rank (the processor grid LIGGGHTS is given, ``1 x ranks x 1``)."""
+    if comm is None:
+        solver = FluidSolver(shape=shape, units=units, origin=origin, precision="fp64",
+                             walls=True)
+    else:
+        from lbm.parallel import ParallelFluid
+
+        solver = ParallelFluid(shape, units, comm=comm, dims=(1, comm.Get_size()),
+                               origin=origin, precision="fp64", walls=True)
     solver.mach_limit = config.coupling.mach_limit
     return solver
 

@@ -85,6 +85,17 @@ MESH_MIN_SPAN = 1e-4
 _SAFE_BETWEEN_RUNS = ("variable", "print")
 
 
+# Exported C++ symbols (LIGGGHTS 3.8): Modify::find_compute_id(const char*) -> Compute*, and the
+# row counters ComputePairGranLocal::count_pairs(int&) / count_wallcontacts(int&), whose int&
+# argument is what ComputePairGranLocal::compute_local stores as size_local_rows.
+_FIND_COMPUTE = "_ZN9LAMMPS_NS6Modify15find_compute_idEPKc"
+_COUNT_ROWS = {False: "_ZN9LAMMPS_NS20ComputePairGranLocal11count_pairsERi",
+               True: "_ZN9LAMMPS_NS20ComputePairGranLocal18count_wallcontactsERi"}
+_MODIFY_INDEX = 10
+"""``LAMMPS::modify`` among the 14 leading class pointers of :class:`_LammpsHead` (memory,
+error, universe, input, atom, update, neighbor, comm, domain, force, modify, ...)."""
+
+
 class LiggghtsNotFound(ImportError):
     """The LIGGGHTS shared library could not be loaded."""
 
@@ -147,6 +158,18 @@ def load_library() -> ctypes.CDLL:
     lib.lammps_extract_variable.restype = vp
     lib.lammps_get_natoms.argtypes = [vp]
     lib.lammps_get_natoms.restype = ci
+    lib.lammps_gather_atoms.argtypes = [vp, cp, ci, ci, vp]
+    lib.lammps_gather_atoms.restype = None
+    # C++ methods for the per-rank row count of local computes (see Liggghts.local_rows);
+    # lib[name] makes a new function object each time: keep the declared ones
+    lib.find_compute_id = lib[_FIND_COMPUTE]
+    lib.find_compute_id.argtypes = [vp, cp]
+    lib.find_compute_id.restype = vp
+    lib.count_local_rows = {}
+    for wall, name in _COUNT_ROWS.items():
+        lib.count_local_rows[wall] = lib[name]
+        lib.count_local_rows[wall].argtypes = [vp, ctypes.POINTER(ci)]
+        lib.count_local_rows[wall].restype = ci
     _LIBRARY, _LIBRARY_PATH = lib, path
     return lib
 
@@ -648,18 +671,53 @@ class Liggghts:
     def pair_contacts(self, cid: str = "contacts") -> dict[str, np.ndarray]:
         """Current pair contacts of a compute made by :meth:`add_pair_contacts`, by keyword.
 
-        Rows are contacts (no fixed order).  One rank only: LIGGGHTS cannot report
-        the per-rank row count, and the count used here is global.
+        Rows are contacts (no fixed order); on several ranks every rank gets all of them
+        (:meth:`gather_local_array`; collective).
         """
-        if self.comm is not None and self.comm.Get_size() > 1:
-            raise NotImplementedError(
-                "pair_contacts works on one rank only (no per-rank row count in LIGGGHTS' C API)"
-            )
         layout, ncols = self._contact_layouts[cid]
-        total = self.compute_scalar(f"{cid}_nsum")
-        nrows = 0 if total == 0 else int(round(total / self.compute_scalar(f"{cid}_nave")))
-        data = self.compute_local_array(cid, ncols, nrows)
+        data = self.gather_local_array(cid, ncols)
         return {k: data[:, s] for k, s in layout.items()}
+
+    def local_rows_total(self, cid: str) -> int:
+        """Rows of local compute ``cid`` over all ranks, from its reduce computes
+        ``{cid}_nsum`` / ``{cid}_nave`` (sum and mean of an atom-ID column, never 0 per row)."""
+        total = self.compute_scalar(f"{cid}_nsum")
+        return 0 if total == 0 else int(round(total / self.compute_scalar(f"{cid}_nave")))
+
+    def local_rows(self, cid: str, wall: bool = False) -> int:
+        """Rows of this rank's part of the ``pair/gran/local`` (``wall``: ``wall/gran/local``)
+        compute ``cid``, as of its last invocation.
+
+        LIGGGHTS' C API has no row count of a local compute. Its
+        ``ComputePairGranLocal::compute_local`` sets ``size_local_rows`` to what
+        ``count_pairs`` / ``count_wallcontacts`` return through their ``int&`` argument, so
+        this calls that exported method on the compute object (``Modify::find_compute_id``).
+        :meth:`gather_local_array` checks the counts against :meth:`local_rows_total`.
+        """
+        head = _LammpsHead.from_address(self._ptr().value)
+        compute = self._lib.find_compute_id(head.classes[_MODIFY_INDEX], cid.encode())
+        if not compute:
+            raise LiggghtsInputError(f"compute {cid!r} not found")
+        rows = ctypes.c_int(0)
+        self._lib.count_local_rows[bool(wall)](compute, ctypes.byref(rows))
+        return rows.value
+
+    def gather_local_array(self, cid: str, ncols: int, wall: bool = False) -> np.ndarray:
+        """All rows of local compute ``cid`` (with reduce computes as in
+        :meth:`local_rows_total`), shape (rows, ncols): on one rank its array; on several,
+        every rank's rows in rank order, on every rank (collective)."""
+        total = self.local_rows_total(cid)
+        if self.comm is None or self.comm.Get_size() == 1:
+            return self.compute_local_array(cid, ncols, total)
+        parts = self.comm.allgather(self.compute_local_array(cid, ncols,
+                                                            self.local_rows(cid, wall)))
+        data = np.concatenate(parts)
+        if len(data) != total:
+            raise RuntimeError(
+                f"compute {cid!r}: the ranks hold {[len(p) for p in parts]} rows, "
+                f"{total} in all by its reduce computes; this LIGGGHTS build does not "
+                "count local rows as coupler.liggghts.Liggghts.local_rows expects")
+        return data
 
     def fix_vector(self, fid: str, n: int) -> np.ndarray:
         """First ``n`` entries of the global vector of fix ``fid``."""
@@ -779,6 +837,32 @@ class Liggghts:
         sorted_tags = tags[order]
         pos = np.clip(np.searchsorted(sorted_tags, ids), 0, len(tags) - 1)
         return np.where(sorted_tags[pos] == ids, order[pos], -1)
+
+    @property
+    def ranks(self) -> int:
+        """Number of MPI ranks this instance runs on."""
+        return 1 if self.comm is None else self.comm.Get_size()
+
+    def by_id(self, name: str) -> np.ndarray:
+        """Copy of per-atom array ``name`` (``x``, ``v``, ``omega``, ``f``, ``radius``,
+        ``rmass``, ``id``, ...) with rows sorted by atom ID: this rank's atoms on one rank,
+        all atoms on every rank on several (:meth:`gather_atoms`, collective)."""
+        if self.ranks > 1:
+            return self.gather_atoms(name)
+        return self._atom(name)[np.argsort(self.ids())].copy()
+
+    def gather_atoms(self, name: str) -> np.ndarray:
+        """Copy of per-atom array ``name`` (a key of the per-atom views: ``x``, ``v``,
+        ``omega``, ``radius``, ...) of *all* atoms, rows by atom ID (row = ID - 1), on every
+        rank: ``lammps_gather_atoms`` (collective; IDs must be 1..natoms)."""
+        ncols, ctype = _ATOM_ARRAYS[name]
+        n = self.natoms
+        out = np.zeros(n * ncols, dtype=np.float64 if ctype is ctypes.c_double else np.int32)
+        if n:
+            self._lib.lammps_gather_atoms(self._ptr(), name.encode(),
+                                          1 if ctype is ctypes.c_double else 0, ncols,
+                                          out.ctypes.data)
+        return out.reshape(n, ncols) if ncols > 1 else out
 
     # ----------------------------------------------------------------- hydrodynamic forces
 
@@ -1014,5 +1098,9 @@ def write_platen_stl(
     lines.append("endsolid platen")
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text("\n".join(lines) + "\n")
+    # written under a per-process name and renamed: the MPI ranks of one run all write the
+    # same file, and none may read another's half-written one
+    tmp = out.with_name(f"{out.name}.{os.getpid()}.tmp")
+    tmp.write_text("\n".join(lines) + "\n")
+    os.replace(tmp, out)
     return out

@@ -157,6 +157,23 @@ class ResultFile:
         self.h5.flush()
 
 
+class DiscardedResult:
+    """Stands in for :class:`ResultFile` on the MPI ranks other than 0: every rank of a
+    parallel run runs the same loop (and the same collective calls), rank 0 alone writes."""
+
+    def __enter__(self) -> DiscardedResult:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        pass
+
+    def _discard(self, *args, **kwargs) -> None:
+        pass
+
+    close = set_attrs = append = write_particles = write_snapshot = _discard
+    write_fluid_field = write_walls = write_summary = _discard
+
+
 def reopen_result(path: Path, rows: int) -> ResultFile:
     """Open an existing result file to continue it: the time series are cut back to their
     first ``rows`` samples (those a checkpoint knows about); snapshots are kept."""

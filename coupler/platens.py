@@ -272,13 +272,8 @@ class Platens:
 
     def wall_contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Current platen-particle contacts: platen number (m,), particle ID (m,), force on the
-        particle (m, 2) N.  One rank only (the row count is global)."""
-        lmp = self.lmp
-        total = lmp.compute_scalar(f"{WALL_CONTACTS}_nsum")
-        if total == 0:
-            return np.zeros(0, int), np.zeros(0, int), np.zeros((0, 2))
-        rows = int(round(total / lmp.compute_scalar(f"{WALL_CONTACTS}_nave")))
-        data = lmp.compute_local_array(WALL_CONTACTS, 6, rows)
+        particle (m, 2) N; on several MPI ranks all of them on every rank (collective)."""
+        data = self.lmp.gather_local_array(WALL_CONTACTS, 6, wall=True)
         return data[:, 0].astype(int), data[:, 2].astype(int), data[:, 3:5]
 
     def record(self) -> dict[str, float]:

@@ -136,16 +136,21 @@ def open_dem_run(
     friction: float | None = None,
     data_file: Path | None = None,
     restart: Path | None = None,
+    comm=None,
+    processors: tuple[int, int, int] | None = None,
 ) -> DemRun:
     """Start LIGGGHTS on a specimen from a data file (new) or a restart file (prepared).
 
     Sets the material (``friction`` overrides the config's), the time step of Eqs. (25)-(26)
     with LIGGGHTS' ``fix check/timestep/gran`` watching it, the platens at the packing's
-    wall positions, plane-strain integration and the contact computes.
+    wall positions, plane-strain integration and the contact computes. ``comm`` (mpi4py)
+    runs LIGGGHTS on those ranks, on the ``processors`` grid (px, py, pz) if given.
     """
     s = config.specimen
     material = contact_material(config, friction)
-    lmp = Liggghts(log_path)
+    lmp = Liggghts(log_path, comm=comm)
+    if processors is not None:
+        lmp.command("processors " + " ".join(str(int(p)) for p in processors))
     if restart is not None:
         with _c_stdout_to_devnull():  # read_restart prints "version 3 8" on the C stdout
             lmp.commands(sp.restart_commands(restart, s.max_diameter))

@@ -194,16 +194,16 @@ def integrator_commands() -> list[str]:
 def read_particles(lmp) -> dict[str, np.ndarray]:
     """Copies of the particle arrays of a :class:`coupler.liggghts.Liggghts` run, rows sorted
     by atom ID (row = ID - 1): ``ids``, ``positions``, ``velocities``, ``angular_velocities``,
-    ``forces`` (N, 3) and ``radii``, ``masses`` (N,), SI units.  One rank only."""
-    order = np.argsort(lmp.ids())
+    ``forces`` (N, 3) and ``radii``, ``masses`` (N,), SI units.  On several MPI ranks every
+    rank gets all particles (:meth:`coupler.liggghts.Liggghts.by_id`, collective)."""
     return {
-        "ids": lmp.ids()[order].astype(np.int64),
-        "positions": lmp.positions()[order].copy(),
-        "velocities": lmp.velocities()[order].copy(),
-        "angular_velocities": lmp.angular_velocities()[order].copy(),
-        "forces": lmp.forces()[order].copy(),
-        "radii": lmp.radii()[order].copy(),
-        "masses": lmp.masses()[order].copy(),
+        "ids": lmp.by_id("id").astype(np.int64),
+        "positions": lmp.by_id("x"),
+        "velocities": lmp.by_id("v"),
+        "angular_velocities": lmp.by_id("omega"),
+        "forces": lmp.by_id("f"),
+        "radii": lmp.by_id("radius"),
+        "masses": lmp.by_id("rmass"),
     }
 
 

@@ -30,7 +30,7 @@ from coupler.config import Config
 from coupler.coupled_run import CoupledRun, open_coupled_run
 from coupler.coupling import CoupledInstability
 from coupler.fluid import fluid_units
-from coupler.output import ResultFile, reopen_result
+from coupler.output import DiscardedResult, ResultFile, reopen_result
 from coupler.platens import NAMES
 from coupler.prepare import load_specimen
 from coupler.stress import platen_velocity_for
@@ -53,12 +53,16 @@ def axial_platen_speed(config: Config, pressure: float, height: float) -> float:
     return platen_velocity_for(b.inertial_number, d_mean, s.density, pressure, height)
 
 
-def fluid_midplane(run: CoupledRun) -> dict[str, np.ndarray]:
-    """Pressure (Pa) and in-plane velocity (m/s) of the fluid in the lattice mid-plane z."""
+def fluid_midplane(run: CoupledRun) -> dict[str, np.ndarray] | None:
+    """Pressure (Pa) and in-plane velocity (m/s) of the fluid in the lattice mid-plane z
+    (None on MPI ranks other than 0: the decomposed lattice gathers its fields there)."""
     k = run.solver.shape[2] // 2
-    return {"pressure": run.solver.pressure_si()[k],
-            "velocity": run.solver.velocity_si()[k, :, :, :2],
-            "solid_fraction": run.solver.solid_fraction()[k]}
+    pressure, velocity = run.solver.pressure_si(), run.solver.velocity_si()
+    solid = run.solver.solid_fraction()
+    if pressure is None:
+        return None
+    return {"pressure": pressure[k], "velocity": velocity[k, :, :, :2],
+            "solid_fraction": solid[k]}
 
 
 def fluid_columns(run: CoupledRun) -> dict[str, float]:
@@ -105,15 +109,21 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
     if not restart:
         platens.set_velocity(("bottom", "top"), v_n)
         platens.set_stress(("left", "right"), sigma_c + run.initial_pore_pressure)
-    h5 = (reopen_result(out, rows=progress["samples"]) if restart
-          else ResultFile(out, "biaxial", config, mode="coupled"))
+    writer = run.dem.lmp.rank == 0
+    if not writer:
+        h5 = DiscardedResult()
+    elif restart:
+        h5 = reopen_result(out, rows=progress["samples"])
+    else:
+        h5 = ResultFile(out, "biaxial", config, mode="coupled")
     with h5:
         if not restart:
             h5.set_attrs(platen_velocity=v_n, lbm_dt=run.plan.lbm_dt, dem_dt=run.plan.dem_dt,
                          tau=run.units.tau, beta=beta, confining_stress=sigma_c,
                          thickness=platens.thickness,
                          specimen_porosity=float(specimen_attrs["porosity"]))
-        recorder = Recorder(run.dem, h5, out.parent / f"vtk_coupled_{beta:.3g}",
+        recorder = Recorder(run.dem, h5, out.parent / f"vtk_coupled_{beta:.3g}" if writer
+                            else None,
                             b.axial_strain_final)
         recorder.width0, recorder.height0, recorder.area0 = (platens.width0, platens.height0,
                                                              platens.area0)
