@@ -25,10 +25,12 @@ def test_missing_specimen_tells_to_run_prepare(tmp_path, capsys):
     assert "demlbm prepare" in capsys.readouterr().err
 
 
-def test_experiments_refuse_to_run_on_several_mpi_ranks(monkeypatch, capsys):
+def test_serial_experiments_refuse_to_run_on_several_mpi_ranks(monkeypatch, capsys):
     monkeypatch.setenv("OMPI_COMM_WORLD_SIZE", "2")
-    assert main(["biaxial", "examples/demo.toml", "--mode", "coupled"]) == 2
-    assert "one rank" in capsys.readouterr().err
+    for argv in (["biaxial", "examples/demo.toml", "--mode", "cv"],
+                 ["bvalue", "examples/demo.toml"]):
+        assert main(argv) == 2
+        assert "only 'biaxial --mode coupled' runs on several ranks" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize("text", ["abc", "-1e-6", ""])
