@@ -164,7 +164,8 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
             run.stepper.timer.total += time.perf_counter() - tick
         recorder.close()
         last = recorder.last
-        warn_nonuniform_pore_pressure(last, float(config.specimen.confining_stress))
+        if writer:
+            warn_nonuniform_pore_pressure(last, float(config.specimen.confining_stress))
         summary = _summary(config, run, first, last, beta, specimen_attrs,
                            time.perf_counter() - wall_start, out)
         h5.write_walls(NAMES, list(platens.walls))
