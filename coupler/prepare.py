@@ -3,7 +3,12 @@ confining stress, equilibrium, and the drained compressibility C_s of the skelet
 
 Stages, in one LIGGGHTS run:
 
-1. Loose, overlap-free grid placement (:func:`coupler.specimen.loose_packing`).
+1. Loose, overlap-free grid placement (:func:`coupler.specimen.loose_packing`), then
+   compaction: the four platens move in at half the speed cap until the discs cover
+   ``COMPACTION_SOLID_FRACTION`` of the area (below jamming) or the platens carry half of
+   sigma_c (:func:`compact`).  The servo then only closes the last few percent: driving the
+   whole compaction by the servo took 6e5 steps for 9409 spheres, and its integral wound up
+   (50 Pa target, 100 Pa reached).
 2. Consolidation with the friction lowered to ``[specimen] consolidation_friction``
    (rolling friction off too when it is 0): standard practice for a dense specimen; 0 gives
    the densest packing and a small friction tunes the porosity (``examples/paper.toml``:
@@ -48,6 +53,8 @@ from coupler.stress import define_pair_contacts, measures, read_contacts
 MAX_IMPACT_OVERLAP = 1e-2
 """Platen speed cap as overlap/diameter of an impact: v_max = 1e-2 d omega_0 (matters only
 while the loose packing is compacted; near equilibrium the servo is slower)."""
+COMPACTION_SOLID_FRACTION = 0.75
+"""Disc area fraction at which the kinematic compaction hands over to the servo."""
 CHECK_INTERVALS = 25
 """Control intervals between two equilibrium checks."""
 SPECIMEN_H5 = "specimen.h5"
@@ -273,6 +280,19 @@ def equilibrate(run: DemRun, label: str) -> dict[str, float]:
     return row
 
 
+def compact(run: DemRun, radii: np.ndarray) -> None:
+    """Stage 1: platens in at half the speed cap until the discs of ``radii`` cover
+    ``COMPACTION_SOLID_FRACTION`` of the area or the mean platen stress reaches half of
+    sigma_c; the platens are stopped at the end."""
+    platens, s = run.platens, run.config.specimen
+    platens.set_velocity(NAMES, 0.5 * platens.max_speed)
+    disc_area = float(np.sum(np.pi * radii**2))
+    while (disc_area / platens.area < COMPACTION_SOLID_FRACTION
+           and np.mean([platens.stress(n) for n in NAMES]) < 0.5 * s.confining_stress):
+        platens.advance(run.config.biaxial.control_steps)
+    platens.set_velocity(NAMES, 0.0)
+
+
 def run_prepare(config: Config, json_summary: bool = False) -> dict:
     """Prepare the specimen of ``config`` (stages in the module docstring); return a summary.
 
@@ -291,6 +311,7 @@ def run_prepare(config: Config, json_summary: bool = False) -> dict:
         config, out / "prepare.log", packing, friction=s.consolidation_friction, data_file=data_file
     )
     run.set_damping(True)
+    compact(run, packing.radii)
     run.platens.set_stress(NAMES, s.confining_stress)
     consolidation = equilibrate(run, f"consolidation (friction {s.consolidation_friction:g})")
     run.set_friction(None)
