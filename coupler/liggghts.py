@@ -91,6 +91,14 @@ _SAFE_BETWEEN_RUNS = ("variable", "print")
 _FIND_COMPUTE = "_ZN9LAMMPS_NS6Modify15find_compute_idEPKc"
 _COUNT_ROWS = {False: "_ZN9LAMMPS_NS20ComputePairGranLocal11count_pairsERi",
                True: "_ZN9LAMMPS_NS20ComputePairGranLocal18count_wallcontactsERi"}
+# FixContactHistory's per-atom history as pack/unpack buffers (used to fix the sign of
+# symmetric history values, Liggghts.symmetrise_contact_history): Modify::find_fix_id(const
+# char*) -> Fix*, FixContactHistory::size_restart(int) (buffer + 1), pack_exchange(int,
+# double*) and unpack_exchange(int, double*) (npartner, then per partner: ID, dnum values).
+_FIND_FIX = "_ZN9LAMMPS_NS6Modify11find_fix_idEPKc"
+_HISTORY_METHODS = {"size": "_ZN9LAMMPS_NS17FixContactHistory12size_restartEi",
+                    "pack": "_ZN9LAMMPS_NS17FixContactHistory13pack_exchangeEiPd",
+                    "unpack": "_ZN9LAMMPS_NS17FixContactHistory15unpack_exchangeEiPd"}
 _MODIFY_INDEX = 10
 """``LAMMPS::modify`` among the 14 leading class pointers of :class:`_LammpsHead` (memory,
 error, universe, input, atom, update, neighbor, comm, domain, force, modify, ...)."""
@@ -170,6 +178,14 @@ def load_library() -> ctypes.CDLL:
         lib.count_local_rows[wall] = lib[name]
         lib.count_local_rows[wall].argtypes = [vp, ctypes.POINTER(ci)]
         lib.count_local_rows[wall].restype = ci
+    lib.find_fix_id = lib[_FIND_FIX]
+    lib.find_fix_id.argtypes = [vp, cp]
+    lib.find_fix_id.restype = vp
+    lib.contact_history = {}
+    for key, name in _HISTORY_METHODS.items():
+        lib.contact_history[key] = lib[name]
+        lib.contact_history[key].argtypes = [vp, ci] if key == "size" else [vp, ci, vp]
+        lib.contact_history[key].restype = ci
     _LIBRARY, _LIBRARY_PATH = lib, path
     return lib
 
@@ -701,6 +717,50 @@ class Liggghts:
         rows = ctypes.c_int(0)
         self._lib.count_local_rows[bool(wall)](compute, ctypes.byref(rows))
         return rows.value
+
+    def symmetrise_contact_history(self, columns: slice, scratch: Path) -> int:
+        """Make history values ``columns`` (of the ``dnum`` per contact) non-negative in every
+        atom's copy of its contacts' history; returns the number of copies changed.
+
+        Why: ``fix contacthistory`` keeps one history per contact in the neighbour list and,
+        when it hands the history to the atoms (re-neighbouring, restart files), gives the
+        second atom of a pair the value negated for every value registered with newtonflag
+        1. That is right for the tangential spring (a vector) but LIGGGHTS 3.8's
+        ``edinburgh/stiffness`` registers its scalars (maximum plastic overlap, last
+        overlap, adhesion stiffness, pull-off force; all >= 0) with newtonflag 1 too. A
+        rank that builds the pair from the second atom's side (a contact cut by a processor
+        boundary, or any pair whose atoms change order, e.g. by ``atom_modify sort``) then
+        reads a negative maximum overlap, and the contact restarts on its loading branch
+        (measured: the force is K^n delta instead of the unloading value, 1.01-42 times the
+        serial one, on 22 of 106 contacts of the 64-particle specimen on 2 ranks).
+
+        Call before the first run after ``read_restart``: a ``write_restart`` to
+        ``scratch`` (removed) initialises LIGGGHTS, which creates the history fix from the
+        restart file without building neighbour lists, then the atoms' copies are rewritten.
+        """
+        self.command(f"write_restart {scratch}")
+        if self.rank == 0:
+            scratch.unlink()
+        head = _LammpsHead.from_address(self._ptr().value)
+        fix = self._lib.find_fix_id(head.classes[_MODIFY_INDEX], b"contacthistory")
+        if not fix:
+            raise LiggghtsInputError("no fix contacthistory: the pair style keeps no history")
+        calls, changed = self._lib.contact_history, 0
+        for i in range(self.nlocal):
+            buf = np.empty(calls["size"](fix, i) - 1)
+            if calls["pack"](fix, i, buf.ctypes.data) != len(buf):
+                raise RuntimeError("FixContactHistory::pack_exchange: unexpected size")
+            npartner = int(buf[:1].view(np.int64)[0])
+            if npartner == 0:
+                continue
+            rows = buf[1:].reshape(npartner, -1)[:, 1:]     # the partner ID column dropped
+            if rows.shape[1] < (columns.stop or 0):
+                raise LiggghtsInputError(f"contact history has {rows.shape[1]} values per "
+                                         f"contact, fewer than columns {columns}")
+            changed += int(np.count_nonzero(rows[:, columns] < 0))
+            rows[:, columns] = np.abs(rows[:, columns])
+            calls["unpack"](fix, i, buf.ctypes.data)
+        return changed
 
     def gather_local_array(self, cid: str, ncols: int, wall: bool = False) -> np.ndarray:
         """All rows of local compute ``cid`` (with reduce computes as in

@@ -75,6 +75,14 @@ _PAIR_STYLE = {
     ContactModel.HYSTERETIC: "edinburgh/stiffness",
     ContactModel.LINEAR: "hooke/stiffness",
 }
+_SYMMETRIC_HISTORY = {
+    ContactModel.HYSTERETIC: slice(0, 4),
+    ContactModel.LINEAR: None,
+}
+"""Per-contact history values that are the same for both atoms of a pair (scalars) yet
+registered as antisymmetric by LIGGGHTS 3.8 (``Liggghts.symmetrise_contact_history``):
+``edinburgh/stiffness`` registers deltaMax, old_delta, kc and fo first (the default surface
+model keeps none); ``hooke/stiffness`` keeps only the tangential spring, a vector."""
 
 
 def sphere_mass(diameter: float, density: float) -> float:
@@ -210,6 +218,12 @@ class ContactMaterial:
         return (
             self.normal_stiffness if self.model == ContactModel.HYSTERETIC else self.shear_stiffness
         )
+
+    @property
+    def symmetric_history(self) -> slice | None:
+        """Columns of the pair contact history LIGGGHTS mis-signs on the second atom of a pair
+        (``_SYMMETRIC_HISTORY``), or None."""
+        return _SYMMETRIC_HISTORY[self.model]
 
     @property
     def max_stiffness(self) -> float:

@@ -167,6 +167,8 @@ def open_dem_run(
     lmp = Liggghts(log_path, comm=comm)
     if processors is not None:
         lmp.command("processors " + " ".join(str(int(p)) for p in processors))
+    if lmp.ranks > 1:   # keep the atom order: see Liggghts.symmetrise_contact_history
+        lmp.command("atom_modify sort 0 0.0")
     if restart is not None:
         with _c_stdout_to_devnull():  # read_restart prints "version 3 8" on the C stdout
             lmp.commands(sp.restart_commands(restart, s.max_diameter))
@@ -198,6 +200,10 @@ def open_dem_run(
     platens.gain = config.biaxial.servo_gain
     platens.max_speed = max_platen_speed(config)
     define_pair_contacts(lmp)
+    if restart is not None and lmp.ranks > 1 and material.symmetric_history is not None:
+        # the restart's history read under another layout than the one that wrote it
+        lmp.symmetrise_contact_history(material.symmetric_history,
+                                       Path(log_path).with_suffix(".init.restart"))
     lmp.setup()
     platens.read()
     return DemRun(config, lmp, platens, material)

@@ -6,18 +6,19 @@ blocks) to 0.2% axial strain, compared sample by sample with the serial run.
 
 What differs, and the bounds: the lattice is bit-identical given the same particles
 (``tests/lbm/test_parallel.py``), and particle forces are rank sums (round-off). LIGGGHTS
-does not restart the serially written specimen identically on two processors: a contact
-cut by the processor boundary comes back without its hysteretic history on one side
-(measured on the 100-particle specimen at step 0: p' 53.0 Pa on 2 ranks, 50.0 Pa on 1),
-so the skeleton starts different (the first sample, at zero strain, is not compared; demo
-case: p' 59.4 Pa on 2 ranks, 50.1 Pa on 1) and the runs converge under shear. Bounds from
-the second sample on: pore pressure within 5% of its largest value, p' and q within 5% of
-the largest p' (demo case, 0.1-0.4% strain: 2.4%, 0.7% and 2.3%); the fluid mass between
-the platens is conserved to 1e-12.
+reads the serially written specimen with the same contact history on both ranks once
+``Liggghts.symmetrise_contact_history`` has repaired the sign of the hysteretic history
+(without it: p' 61.0 Pa on 2 ranks, 50.0 on 1 at zero strain, 22 of 106 contacts on their
+loading branch). Measured here, every sample from zero strain to 0.2% (282 LBM steps): p'
+identical, q within 1.8e-16 of the largest p', pore pressure within 3.4e-17 of its largest
+value. Bound: 1e-6 of those scales (round-off growth of a granular packing over a longer
+run or another MPI build), and the fluid mass between the platens conserved to 1e-12.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import os
 import shutil
 import subprocess
@@ -38,19 +39,15 @@ pytestmark = [pytest.mark.slow, pytest.mark.mpi,
 
 
 def _write_toml(config, path):
-    """The test config as a TOML file for the command line."""
-    import dataclasses
-
+    """The test config as a TOML file for the command line (JSON spells the strings, numbers,
+    booleans and lists of these tables as TOML does)."""
     lines = []
     for name, table in dataclasses.asdict(config).items():
         if not isinstance(table, dict):
             continue
         lines.append(f"[{name}]")
-        for key, value in table.items():
-            if value is None:
-                continue
-            lines.append(f"{key} = {value!r}".replace("'", '"').replace("True", "true")
-                         .replace("False", "false"))
+        lines += [f"{key} = {json.dumps(value)}" for key, value in table.items()
+                  if value is not None]
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -86,5 +83,5 @@ def test_two_rank_coupled_run_matches_the_serial_run(prepared, tmp_path):
     np.testing.assert_allclose(two["axial_strain"], one["axial_strain"], rtol=1e-3)
     scale_u, scale_p = np.abs(one["pore_pressure"]).max(), one["p"].max()
     for key, scale in (("pore_pressure", scale_u), ("p", scale_p), ("q", scale_p)):
-        assert np.abs(two[key][1:] - one[key][1:]).max() < 0.05 * scale, key
+        assert np.abs(two[key] - one[key]).max() < 1e-6 * scale, key
     assert np.abs(two["fluid_mass_change_rel"]).max() < 1e-12
