@@ -51,7 +51,7 @@ class Recorder:
         self.last: dict[str, float] = {}
         self.bar = tqdm(total=strain_final, desc="axial strain", unit="", file=sys.stderr,
                         bar_format="{desc}: {n:.4f}/{total:.3f} |{bar}| {elapsed}<{remaining} "
-                                   "{postfix}")
+                                   "{postfix}", disable=run.lmp.rank != 0)  # one bar under MPI
 
     def strain(self) -> dict[str, float]:
         p = self.run.platens

@@ -21,8 +21,10 @@ import dataclasses
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import h5py
@@ -57,6 +59,46 @@ def _series(path):
                                                       "pore_pressure", "fluid_mass_change_rel")}
 
 
+def _two_rank_command(config, toml, *options) -> tuple[list[str], dict]:
+    """Command and environment of ``mpirun -np 2 demlbm biaxial TOML --mode coupled --json``."""
+    _write_toml(config, toml)
+    cmd = [MPIRUN]
+    if hasattr(os, "geteuid") and os.geteuid() == 0:
+        cmd.append("--allow-run-as-root")
+    cmd += ["--oversubscribe", "-np", "2", sys.executable, "-m", "coupler.cli", "biaxial",
+            str(toml), "--mode", "coupled", "--json", *options]
+    env = dict(os.environ, NUMBA_NUM_THREADS="1", OMPI_MCA_mpi_yield_when_idle="1",
+               PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    return cmd, env
+
+
+def _two_rank_biaxial(config, toml, *options) -> dict:
+    """The 2-rank coupled run of ``config``; its summary (printed by rank 0 only)."""
+    cmd, env = _two_rank_command(config, toml, *options)
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout)
+
+
+def _kill_after_first_checkpoint(config, toml) -> None:
+    """Start the 2-rank run of ``config`` and kill it (SIGKILL to its process group) as soon
+    as its first checkpoint is complete (the state file is renamed into place last)."""
+    from coupler.checkpoint import STATE_FILE, checkpoint_dir
+    from coupler.undrained import result_path
+
+    state = checkpoint_dir(result_path(config, config.fluid.compressibility))
+    cmd, env = _two_rank_command(config, toml)
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 900
+    while not (state / STATE_FILE).is_file():
+        assert proc.poll() is None, "the run ended before its first checkpoint"
+        assert time.monotonic() < deadline, "no checkpoint within 900 s"
+        time.sleep(0.02)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+
+
 def test_two_rank_coupled_run_matches_the_serial_run(prepared, tmp_path):
     from coupler.undrained import run_undrained_biaxial
 
@@ -66,22 +108,35 @@ def test_two_rank_coupled_run_matches_the_serial_run(prepared, tmp_path):
     for cfg in (serial, parallel):
         _copy_specimen(base, cfg)
     reference = run_undrained_biaxial(serial)
-    toml = tmp_path / "parallel.toml"
-    _write_toml(parallel, toml)
-    cmd = [MPIRUN]
-    if hasattr(os, "geteuid") and os.geteuid() == 0:
-        cmd.append("--allow-run-as-root")
-    cmd += ["--oversubscribe", "-np", "2", sys.executable, "-m", "coupler.cli", "biaxial",
-            str(toml), "--mode", "coupled"]
-    env = dict(os.environ, NUMBA_NUM_THREADS="1", OMPI_MCA_mpi_yield_when_idle="1",
-               PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
-    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=900)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    one, two = _series(reference["output"]), _series(tmp_path / "parallel" /
-                                                     Path(reference["output"]).name)
+    summary = _two_rank_biaxial(parallel, tmp_path / "parallel.toml")
+    one, two = _series(reference["output"]), _series(summary["output"])
     assert len(one["p"]) == len(two["p"]) >= 4
     np.testing.assert_allclose(two["axial_strain"], one["axial_strain"], rtol=1e-3)
     scale_u, scale_p = np.abs(one["pore_pressure"]).max(), one["p"].max()
     for key, scale in (("pore_pressure", scale_u), ("p", scale_p), ("q", scale_p)):
         assert np.abs(two[key] - one[key]).max() < 1e-6 * scale, key
     assert np.abs(two["fluid_mass_change_rel"]).max() < 1e-12
+
+
+def test_two_rank_restart_matches_the_uninterrupted_two_rank_run(prepared, tmp_path):
+    """Kill-and-restart on 2 ranks: the run killed after its first checkpoint (LBM step 100)
+    and continued with ``--restart`` on 2 ranks ends where the uninterrupted 2-rank run ends.
+
+    The lattice (global state) and the platen controller restart bit for bit; LIGGGHTS reads
+    its restart file written on 2 ranks on the same 2 ranks (contact history repaired as
+    for the specimen), with the platens re-created (their contact history and the neighbour
+    order rebuilt), as in the serial restart test. Measured (282 LBM steps, killed at 100):
+    final p' 2.1e-4, q 8.2e-5, pore pressure 3.0e-4 relative; larger than the serial
+    restart's 1e-6 on p' and the pore pressure, not yet explained. Bound: 1e-3 relative,
+    the serial restart test's."""
+    base = prepared[0]
+    whole = coupled_config(base, run={"output_dir": str(tmp_path / "whole")})
+    killed = coupled_config(base, run={"output_dir": str(tmp_path / "killed")})
+    for cfg in (whole, killed):
+        _copy_specimen(base, cfg)
+    reference = _two_rank_biaxial(whole, tmp_path / "whole.toml")
+    _kill_after_first_checkpoint(killed, tmp_path / "killed.toml")
+    resumed = _two_rank_biaxial(killed, tmp_path / "resumed.toml", "--restart")
+    assert resumed["lbm_steps"] == reference["lbm_steps"]
+    for key in ("p_final", "q_final", "pore_pressure_final"):
+        assert resumed[key] == pytest.approx(reference[key], rel=1e-3, abs=1e-9), key
