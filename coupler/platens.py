@@ -19,8 +19,7 @@ Control modes of a platen (velocities are *inward*, positive = compressing):
               time of mean spheres); span cancels: speed = gain dN d / (K^n length t_c).
               An integral term, dN -> dN + int(dN dt) / T_i with T_i = 2 T / gain (damping
               ratio ~0.7 for the first-order loop), removes the lag a moving target or a
-              dilating specimen would otherwise leave (~20 % of sigma_c in drained shear);
-              it integrates only errors within ``INTEGRAL_BAND`` of the target.
+              dilating specimen would otherwise leave (~20 % of sigma_c in drained shear).
               With ``follow_area`` (the side platens of the undrained test) the speed that
               keeps the area constant at the current axial rate is added as feed-forward,
               -W (V_top + V_bottom) / (2 H): a nearly incompressible pore fluid makes the
@@ -53,10 +52,6 @@ NAMES = ("left", "right", "bottom", "top")
 _AXIS = {"left": 0, "right": 0, "bottom": 1, "top": 1}
 _INWARD = {"left": 1.0, "right": -1.0, "bottom": 1.0, "top": -1.0}
 MODES = ("velocity", "stress", "area")
-INTEGRAL_BAND = 0.5
-"""The servo integrates only force errors within this fraction of the target force: while
-a loose packing is compacted (error ~ 100 %) an integral would wind up and overshoot
-(seen: 9409 spheres consolidating to 50 Pa reached 100 Pa and kept rising)."""
 WALL_CONTACTS = "platen_contacts"
 """ID of the ``compute wall/gran/local id force`` of the platens."""
 
@@ -225,8 +220,7 @@ class Platens:
 
     def _servo_speed(self, p: Platen, interval: float) -> float:
         length = self.contact_length(p.name)
-        target = p.target_stress * length * self.thickness
-        error = target - (p.force + p.external_force)
+        error = p.target_stress * length * self.thickness - (p.force + p.external_force)
         per_force = self.gain * self.mean_diameter / (
             self.stiffness_factor * self.material.normal_stiffness * length * self.contact_time)
         span = self.width if p.axis == 0 else self.height
@@ -234,8 +228,7 @@ class Platens:
             2.0 * (span / self.mean_diameter) * self.contact_time / self.gain)
         integral = p.integral + error * interval
         speed = per_force * (error + integral / integral_time)
-        # anti-windup: no integration while saturated or far from the target
-        if abs(speed) < self.max_speed and abs(error) <= INTEGRAL_BAND * abs(target):
+        if abs(speed) < self.max_speed:  # no integration while saturated (anti-windup)
             p.integral = integral
         return float(np.clip(speed, -self.max_speed, self.max_speed))
 

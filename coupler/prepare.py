@@ -5,10 +5,10 @@ Stages, in one LIGGGHTS run:
 
 1. Loose, overlap-free grid placement (:func:`coupler.specimen.loose_packing`), then
    compaction: the four platens move in at half the speed cap until the discs cover
-   ``COMPACTION_SOLID_FRACTION`` of the area (below jamming) or the platens carry half of
-   sigma_c (:func:`compact`).  The servo then only closes the last few percent: driving the
-   whole compaction by the servo took 6e5 steps for 9409 spheres, and its integral wound up
-   (50 Pa target, 100 Pa reached).
+   ``COMPACTION_SOLID_FRACTION`` of the area (below jamming), or, as a safeguard, the
+   platens carry sigma_c (:func:`compact`).  The servo then only closes the last few
+   percent: when it drove the whole compaction of 9409 spheres, its integral term wound up
+   over the long approach (50 Pa target, 100 Pa reached and rising after 2.3e5 steps).
 2. Consolidation with the friction lowered to ``[specimen] consolidation_friction``
    (rolling friction off too when it is 0): standard practice for a dense specimen; 0 gives
    the densest packing and a small friction tunes the porosity (``examples/paper.toml``:
@@ -288,13 +288,14 @@ def equilibrate(run: DemRun, label: str) -> dict[str, float]:
 
 def compact(run: DemRun, radii: np.ndarray) -> None:
     """Stage 1: platens in at half the speed cap until the discs of ``radii`` cover
-    ``COMPACTION_SOLID_FRACTION`` of the area or the mean platen stress reaches half of
-    sigma_c; the platens are stopped at the end."""
+    ``COMPACTION_SOLID_FRACTION`` of the area or the mean platen stress reaches sigma_c
+    (a specimen jammed early; the impacts of the sweep alone reach ~0.5 sigma_c); the
+    platens are stopped at the end."""
     platens, s = run.platens, run.config.specimen
     platens.set_velocity(NAMES, 0.5 * platens.max_speed)
     disc_area = float(np.sum(np.pi * radii**2))
     while (disc_area / platens.area < COMPACTION_SOLID_FRACTION
-           and np.mean([platens.stress(n) for n in NAMES]) < 0.5 * s.confining_stress):
+           and np.mean([platens.stress(n) for n in NAMES]) < s.confining_stress):
         platens.advance(run.config.biaxial.control_steps)
     platens.set_velocity(NAMES, 0.0)
 

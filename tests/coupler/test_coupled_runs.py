@@ -7,8 +7,6 @@ percent of axial strain for the undrained test; what is checked does not depend 
 
 from __future__ import annotations
 
-import dataclasses
-
 import h5py
 import pytest
 
@@ -69,30 +67,28 @@ def test_undrained_biaxial_conserves_fluid_mass_and_raises_pore_pressure(prepare
         assert "fluid" in h5 and len(h5["fluid"]) == 1
 
 
-def test_restarted_coupled_run_matches_the_uninterrupted_one(prepared, tmp_path):
-    """Kill-and-restart: a run stopped after its checkpoint and continued with --restart
-    ends where the uninterrupted run ends.
+def test_killed_and_restarted_coupled_run_matches_the_uninterrupted_one(prepared, tmp_path):
+    """Kill-and-restart: ``demlbm biaxial --mode coupled`` killed (SIGKILL) as soon as its
+    first checkpoint (LBM step 100) is complete, then continued with ``--restart``, ends
+    where the uninterrupted run ends.
 
     Tolerance 1e-3 relative on p', q and the pore pressure. The lattice and the platen
     controller restart bit for bit; LIGGGHTS restarts from its restart file with the
-    platens re-created, so their contact history and the neighbour order are rebuilt.
-    Measured: the pore pressure and p' agree to 1e-6, q to 2e-4 after 100 steps (from
-    the particle-platen contacts). Not bit-identical; this bound is what is claimed."""
-    from coupler.undrained import run_undrained_biaxial
+    platens re-created, so their contact history and the neighbour order are rebuilt: not
+    bit-identical, this bound is what is claimed."""
+    from tests.coupler.coupled_cli import kill_after_first_checkpoint, run_biaxial
 
     base = prepared[0]
     whole = coupled_config(base, run={"output_dir": str(tmp_path / "whole")})
-    cut = coupled_config(base, run={"output_dir": str(tmp_path / "cut")},
-                         biaxial={"axial_strain_final": 0.0015})
-    for cfg in (whole, cut):
+    killed = coupled_config(base, run={"output_dir": str(tmp_path / "killed")})
+    for cfg in (whole, killed):
         _copy_specimen(base, cfg)
-    reference = run_undrained_biaxial(whole)
-    run_undrained_biaxial(cut)          # stops after its first checkpoint (step 100)
-    resumed = run_undrained_biaxial(dataclasses.replace(cut, biaxial=whole.biaxial),
-                                    restart=True)
+    reference = run_biaxial(whole, tmp_path / "whole.toml", 1)
+    kill_after_first_checkpoint(killed, tmp_path / "killed.toml", 1)
+    resumed = run_biaxial(killed, tmp_path / "resumed.toml", 1, "--restart")
     assert resumed["lbm_steps"] == reference["lbm_steps"]
     for key in ("p_final", "q_final", "pore_pressure_final"):
-        assert resumed[key] == pytest.approx(reference[key], rel=1e-3, abs=1e-9)
+        assert resumed[key] == pytest.approx(reference[key], rel=1e-3, abs=1e-9), key
 
 
 def _copy_specimen(base, config):
