@@ -4,6 +4,7 @@ import numpy as np
 from numba import njit, prange
 
 from lbm.kernels.rows import NROW, OPT, S, collide_block, row_offsets, stats_block, store_block
+from lbm.kernels.stores import LINE_BYTES, STREAM_MIN_BYTES, flush_rows, line_offset
 from lbm.lattice import Q
 
 
@@ -31,11 +32,15 @@ def bgk_step(f, g, omega, omega_m, stats):
     nz, ny, nx = f.shape[1], f.shape[2], f.shape[3]
     ff = f.reshape(-1)
     gg = g.reshape(-1)
+    stream = g.nbytes >= STREAM_MIN_BYTES
+    off = line_offset(gg)
     for z in prange(nz):
         ob = np.empty(NROW * S)
         offs = np.empty(Q, np.int64)
         wrap = np.empty(Q, np.int64)
         base = np.empty(Q, np.int64)
+        pend = np.empty(Q * LINE_BYTES // 4)
+        pnext = np.full(Q, -1, np.int64)
         st = stats[z]
         st[0] = np.inf
         st[1] = 0.0
@@ -46,4 +51,6 @@ def bgk_step(f, g, omega, omega_m, stats):
                 n = min(S, nx - xb)
                 collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, False)
                 stats_block(ob, n, st)
-                store_block(ob, gg, base, xb, n)
+                store_block(ob, gg, base, xb, n, stream, off, pend, pnext)
+        if stream:
+            flush_rows(gg, off, pend, pnext)

@@ -21,6 +21,7 @@ from lbm.kernels.rows import (
     stats_block,
     store_block,
 )
+from lbm.kernels.stores import LINE_BYTES, STREAM_MIN_BYTES, flush_rows, line_offset
 from lbm.lattice import Q
 
 
@@ -63,6 +64,8 @@ def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, force_
             iperiod[a] = 1.0 / period[a]
     ff = f.reshape(-1)
     gg = g.reshape(-1)
+    stream = g.nbytes >= STREAM_MIN_BYTES
+    off = line_offset(gg)
     epsf = eps.reshape(-1)
     idsf = ids.reshape(-1)
     vol = nz * ny * nx
@@ -73,6 +76,8 @@ def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, force_
         offs = np.empty(Q, np.int64)
         wrap = np.empty(Q, np.int64)
         base = np.empty(Q, np.int64)
+        pend = np.empty(Q * LINE_BYTES // 4)
+        pnext = np.full(Q, -1, np.int64)
         for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
             st = stats[z]
             st[0] = np.inf
@@ -94,4 +99,6 @@ def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, force_
                     else:
                         collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, False)
                     stats_block(ob, n, st)
-                    store_block(ob, gg, base, xb, n)
+                    store_block(ob, gg, base, xb, n, stream, off, pend, pnext)
+        if stream:
+            flush_rows(gg, off, pend, pnext)

@@ -25,6 +25,7 @@ import numpy as np
 from numba import njit, uint64
 
 from lbm.kernels import FASTMATH
+from lbm.kernels.stores import LINE_BYTES, stream_line
 from lbm.lattice import OPP, E, Q, W
 
 PAIRS = np.array([q for q in range(1, Q) if q < OPP[q]], dtype=np.int64)
@@ -263,6 +264,10 @@ R_RHO, R_UX, R_UY, R_UZ, R_U2 = 15, 16, 17, 18, 19
 R_BT, R_B1, R_V1, R_B2, R_V2 = 20, 21, 22, 25, 26  # R_V1/R_V2: x, y, z in three rows each
 NROW = 29
 OPT = {"fastmath": FASTMATH, "error_model": "numpy"}
+#: the row functions below allocate nothing and are compiled without numba's reference counting:
+#: its increfs/decrefs of array arguments, at every call, are atomic instructions, and each one
+#: waits for the pending non-temporal stores (:mod:`lbm.kernels.stores`)
+ROW = {**OPT, "_nrt": False}
 W0, W1, W7 = float(W[0]), float(W[1]), float(W[7])
 EX = E[:, 0].copy()
 EY = E[:, 1].copy()
@@ -385,7 +390,7 @@ def _store_cell(ob, x, r):
     ob[uint64(R_U2 * S + x)] = r[19]
 
 
-@njit(**OPT)
+@njit(**ROW)
 def bgk_cells(ff, offs, x0, x1, ob, omega, omega_m):
     """BGK/TRT of local cells ``x0 <= x < x1`` of a row block; pulled ``f_q = ff[offs[q] + x]``.
 
@@ -407,7 +412,7 @@ def bgk_cells(ff, offs, x0, x1, ob, omega, omega_m):
         _store_cell(ob, x, r)
 
 
-@njit(**OPT)
+@njit(**ROW)
 def psm_cells(ff, offs, x0, x1, ob, omega, omega_m):
     """As :func:`bgk_cells` with the PSM collision; reads the solid rows R_BT.. of ``ob``."""
     o0, o1, o2, o3, o4 = offs[0], offs[1], offs[2], offs[3], offs[4]
@@ -429,7 +434,7 @@ def psm_cells(ff, offs, x0, x1, ob, omega, omega_m):
         _store_cell(ob, x, r)
 
 
-@njit(**OPT)
+@njit(**ROW)
 def row_offsets(z, y, nz, ny, nx, wrap, base):
     """Per direction: ``wrap[q]`` flat index of the pulled source row ``(q, z-ez, y-ey, 0)``
     (periodic) and ``base[q]`` of the destination row ``(q, z, y, 0)``."""
@@ -450,7 +455,7 @@ def row_offsets(z, y, nz, ny, nx, wrap, base):
         base[q] = q * vol + z * plane + y * nx
 
 
-@njit(**OPT)
+@njit(**ROW)
 def collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, psm):
     """Collide the cells ``xb <= x < xb + n`` (n <= S) of a row into ``ob`` (local index x - xb).
 
@@ -476,14 +481,52 @@ def collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, psm):
                 bgk_cells(ff, offs, loc, loc + 1, ob, omega, omega_m)
 
 
-@njit(**OPT)
-def store_block(ob, gg, base, xb, n):
-    """``g[q, z, y, xb + x] = ob[q * S + x]``: one plain copy loop per direction."""
+@njit(**ROW)
+def store_block(ob, gg, base, xb, n, stream, off, pend, pnext):
+    """``g[q, z, y, xb + x] = ob[q * S + x]``, one direction at a time.
+
+    Without ``stream``: plain copy loops. With ``stream``: non-temporal stores of whole lines
+    only (:mod:`lbm.kernels.stores`; mixing ordinary stores into streamed lines halves the
+    store bandwidth, measured with 15 streams). A row rarely starts or ends on a line
+    boundary, so the partial line at its end waits in ``pend`` (``pnext[q]``: the index
+    after it) until the next call completes it: consecutive calls of one thread must write
+    consecutive cells of each direction, as the rows of a range of z planes are, and the
+    thread ends with :func:`lbm.kernels.stores.flush_rows`. Only the head of the thread's
+    first row, whose line is shared with another thread's cells, takes ordinary stores.
+    ``off`` is the position of ``gg[0]`` in its line (:func:`lbm.kernels.stores.line_offset`).
+    This function calls no helper that takes an array: numba's reference counting of such
+    calls is atomic, and an atomic instruction waits for the pending non-temporal stores.
+    """
+    line = LINE_BYTES // gg.itemsize
     for q in range(Q):
-        b = base[q] + xb
-        o = q * S
-        for x in range(n):
-            gg[uint64(b + x)] = ob[uint64(o + x)]
+        d0 = base[q] + xb
+        s0 = q * S
+        if not stream:
+            for x in range(n):
+                gg[uint64(d0 + x)] = ob[uint64(s0 + x)]
+            continue
+        pos = (off + d0) % line
+        x = 0
+        if pos != 0:
+            x = min(line - pos, n)
+            if pnext[q] == d0:
+                for i in range(x):
+                    pend[uint64(q * line + pos + i)] = ob[uint64(s0 + i)]
+                if pos + x < line:
+                    pnext[q] = d0 + x
+                    continue
+                stream_line(gg, uint64(d0 + x - line), pend, uint64(q * line))
+                pnext[q] = -1
+            else:
+                for i in range(x):
+                    gg[uint64(d0 + i)] = ob[uint64(s0 + i)]
+        while x + line <= n:
+            stream_line(gg, uint64(d0 + x), ob, uint64(s0 + x))
+            x += line
+        for i in range(n - x):
+            pend[uint64(q * line + i)] = ob[uint64(s0 + x + i)]
+        if x < n:
+            pnext[q] = d0 + n
 
 
 @njit(inline="always", **OPT)
@@ -492,7 +535,7 @@ def _order_key(bits):
     return bits ^ ((bits >> 63) & 0x7FFFFFFFFFFFFFFF)
 
 
-@njit(**OPT)
+@njit(**ROW)
 def stats_block(ob, n, st):
     """Fold ``min rho``, ``max u.u`` and the NaN-propagating ``sum (rho - 1 + u.u)`` into ``st``.
 
@@ -516,7 +559,7 @@ def stats_block(ob, n, st):
     st[2] += s
 
 
-@njit(**OPT)
+@njit(**ROW)
 def block_has_solid(epsf, e0, vol, n):
     """Whether any cell ``epsf[e0 + x]`` or ``epsf[vol + e0 + x]``, ``0 <= x < n``, is covered."""
     s = np.float32(0.0)
@@ -525,7 +568,7 @@ def block_has_solid(epsf, e0, vol, n):
     return s > 0.0
 
 
-@njit(**OPT)
+@njit(**ROW)
 def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, period, iperiod,
                 ob):
     """PSM weights and solid velocities of cells ``xb + x`` (``0 <= x < n``) into ``ob``.
@@ -573,7 +616,7 @@ def _min_image(rx, ry, rz, period, iperiod):
             rz - period[2] * np.rint(rz * iperiod[2]))
 
 
-@njit(**OPT)
+@njit(**ROW)
 def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, period, iperiod, acc, chunk):
     """Eqs. (23)-(24) of local cells ``x0 <= x < x1`` into ``acc[chunk]`` (as :func:`solid_row`).
 

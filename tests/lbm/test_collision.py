@@ -106,3 +106,140 @@ def test_psm_collision_conserves_mass_and_gives_momentum_to_the_solid():
     assert abs(g.sum() - f.sum()) < 1e-13
     dj = np.einsum("qzyx,qa->a", g, E) - np.einsum("qzyx,qa->a", f, E)
     np.testing.assert_allclose(dj, -acc.sum(axis=(0, 1))[:3], atol=1e-14)
+
+
+# ---- the fused kernels against a plain numpy transcription of the paper's equations --------
+# Grids of at least STREAM_MIN_BYTES take the non-temporal store path of the kernels, smaller
+# ones the plain copy; nx = 117 puts the rows at every alignment to the 64-byte lines.
+
+
+def _pull(f):
+    """Periodic streaming: ``p_i(x) = f_i(x - e_i)``, float64."""
+    return np.stack([np.roll(f[q].astype(np.float64), shift=(E[q, 2], E[q, 1], E[q, 0]),
+                             axis=(0, 1, 2)) for q in range(Q)])
+
+
+def _feq(drho, rho, u):
+    """Shifted equilibrium (Eq. 15 minus w_i) for every direction, (Q, nz, ny, nx)."""
+    eu = np.einsum("qa,zyxa->qzyx", E.astype(np.float64), u)
+    usq = (u * u).sum(axis=-1)
+    return W[:, None, None, None] * (drho + rho * (3.0 * eu + 4.5 * eu * eu - 1.5 * usq))
+
+
+def _moments(p):
+    drho = p.sum(axis=0)
+    rho = 1.0 + drho
+    return drho, rho, np.einsum("qa,qzyx->zyxa", E.astype(np.float64), p) / rho[..., None]
+
+
+def _bgk_reference(f, omega):
+    """Eq. 13 after streaming, in float64."""
+    p = _pull(f)
+    drho, rho, u = _moments(p)
+    return p + omega * (_feq(drho, rho, u) - p)
+
+
+def _psm_reference(f, tau, eps, ids, centres, vels, omegas, period):
+    """Eqs. 20-24 after streaming, two solid slots, BGK fluid part, float64.
+
+    Returns the post-collision populations and the (N, 6) force and torque on each particle.
+    """
+    from lbm.lattice import OPP
+
+    p = _pull(f)
+    drho, rho, u = _moments(p)
+    e64 = eps.astype(np.float64)
+    et = e64.sum(axis=0)
+    bt = et * (tau - 0.5) / ((1.0 - et) + (tau - 0.5))          # Eq. 22
+    feq = _feq(drho, rho, u)
+    out = p + (1.0 - bt) / tau * (feq - p)                       # Eq. 21, fluid part
+    nz, ny, nx = et.shape
+    cell = np.stack(np.meshgrid(np.arange(nx), np.arange(ny), np.arange(nz), indexing="ij"),
+                    axis=-1).transpose(2, 1, 0, 3).astype(np.float64)
+    acc = np.zeros((len(centres), 6))
+    for s in range(2):
+        on = e64[s] > 0.0
+        pid = np.where(on, ids[s], 0)
+        r = cell - centres[pid]
+        for a in range(3):
+            if period[a] > 0.0:
+                r[..., a] -= period[a] * np.rint(r[..., a] / period[a])
+        us = vels[pid] + np.cross(omegas[pid], r)
+        bs = np.where(on, bt * e64[s] / np.where(on, et, 1.0), 0.0)
+        # Eq. 20: Omega^S_i = f_-i - f_i + feq_i(rho, U_s) - feq_-i(rho, u)
+        out += bs * (p[OPP] - p + _feq(drho, rho, us) - feq[OPP])
+        force = (bs * rho)[..., None] * (u - us)                 # Eq. 23, on the solid
+        torque = np.cross(r, force)                              # Eq. 24
+        for k in range(len(centres)):
+            sel = on & (ids[s] == k)
+            acc[k, :3] += force[sel].sum(axis=0)
+            acc[k, 3:] += torque[sel].sum(axis=0)
+    return out, acc
+
+
+def _big_state(dtype, seed, nx=117):
+    """A random state just above STREAM_MIN_BYTES of populations, rows of ``nx`` cells."""
+    from lbm.kernels.stores import STREAM_MIN_BYTES
+
+    ny = 40
+    cells = STREAM_MIN_BYTES // (Q * np.dtype(dtype).itemsize) + 1
+    return _random_state(shape=(-(-cells // (nx * ny)), ny, nx), seed=seed, dtype=dtype)
+
+
+@pytest.mark.parametrize("size", ["small", "streamed", "streamed-long-rows"])
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_bgk_step_equals_the_reference_equations(size, dtype):
+    # fp64: fast-math reassociation only, measured max |g - ref| / max |ref| < 1e-15 (bound
+    # 1e-13); fp32 storage: the result is rounded to fp32 (measured 4e-8, bound 2 ulp).
+    # Long rows (nx > rows.S) are processed in several blocks.
+    if size == "small":
+        f = _random_state(shape=(5, 6, 117), seed=21, dtype=dtype)
+    else:
+        f = _big_state(dtype, seed=21, nx=117 if size == "streamed" else 1100)
+    g = np.zeros_like(f)
+    bgk_step(f, g, 1.0 / 0.7, 1.0 / 0.7, np.zeros((f.shape[1], 3)))
+    ref = _bgk_reference(f, 1.0 / 0.7)
+    err = np.abs(g - ref).max() / np.abs(ref).max()
+    assert err < (1e-13 if dtype == np.float64 else 2 * np.finfo(np.float32).eps)
+
+
+def _solid_slots(shape, seed):
+    """Random covering fractions of three particles in two slots, ``eps[0] + eps[1] <= 1``,
+    fully covered, cut and empty cells, particles straddling the periodic x boundary."""
+    rng = np.random.default_rng(seed)
+    nz, ny, nx = shape
+    eps = np.zeros((2,) + shape, np.float32)
+    ids = np.full((2,) + shape, -1, np.int32)
+    z, y, x = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
+    first = (y < ny // 2) & ((x < 20) | (x > nx - 15))
+    eps[0][first] = rng.choice([1.0, 0.8, 0.35], size=first.sum())
+    ids[0][first] = np.where(x[first] < 60, 0, 1)
+    second = first & (eps[0] < 1.0) & (z % 2 == 0)
+    eps[1][second] = (1.0 - eps[0][second]) * rng.uniform(0.1, 1.0, second.sum())
+    ids[1][second] = 2
+    centres = np.array([[3.0, 5.0, 1.0], [nx - 4.0, 6.0, 2.0], [4.0, 7.0, nz / 2]])
+    vels = 1e-2 * rng.standard_normal((3, 3))
+    omegas = 1e-4 * rng.standard_normal((3, 3))  # |omega x r| < ~0.02 up to r = nz / 2
+    return eps, ids, centres, vels, omegas
+
+
+@pytest.mark.parametrize("size", ["small", "streamed"])
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_psm_step_equals_the_reference_equations(size, dtype):
+    # populations as in the BGK test (measured 7e-16 fp64, 5e-8 fp32); forces and torques:
+    # fast-math round-off of sums over ~1e5 cells (measured 1.3e-14 of the largest component;
+    # bound 1e-11)
+    f = _random_state(shape=(4, 12, 117), seed=23, dtype=dtype) if size == "small" \
+        else _big_state(dtype, seed=23)
+    nz, ny, nx = f.shape[1:]
+    eps, ids, centres, vels, omegas = _solid_slots((nz, ny, nx), seed=29)
+    period = np.array([nx, ny, nz], dtype=np.float64)
+    acc = np.zeros((3, 3, 6))
+    g = np.zeros_like(f)
+    psm_step(f, g, 0.8, 1.0 / 0.8, eps, ids, centres, vels, omegas, period,
+             np.array([0, nx, 0, ny]), acc, np.zeros((nz, 3)))
+    ref, ref_acc = _psm_reference(f, 0.8, eps, ids, centres, vels, omegas, period)
+    err = np.abs(g - ref).max() / np.abs(ref).max()
+    assert err < (1e-13 if dtype == np.float64 else 2 * np.finfo(np.float32).eps)
+    got = acc.sum(axis=0)
+    assert np.abs(got - ref_acc).max() < 1e-11 * np.abs(ref_acc).max()
