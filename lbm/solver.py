@@ -112,7 +112,8 @@ class FluidSolver:
     origin : (3,) float
         SI position (m) of the lower corner of the lattice box.
     precision : "fp64" or "fp32"
-        Storage of the shifted populations ``f_i - w_i`` (arithmetic is always fp64).
+        Storage of the shifted populations ``f_i - w_i``; the bulk collision computes in the
+        same type (the platen pass and the force sums in fp64).
     walls : True, False, "xy" or "y"
         True/"xy": four platens (x and y), periodic in z. "y": y platens only, periodic
         in x and z (channel flows). False: fully periodic.

@@ -1,9 +1,19 @@
 """Numba kernels: plain functions over arrays, no objects (see :mod:`lbm.kernels.rows`).
 
 Populations are stored *shifted*, ``ft_i = f_i - w_i`` (Lehmann 2022), in arrays
-``f[q, z, y, x]`` (C order, x innermost) of float64 or float32; all arithmetic is float64.
+``f[q, z, y, x]`` (C order, x innermost) of float64 or float32. The bulk kernels compute in the
+storage type (float32 arithmetic for fp32 storage); the platen pass (:mod:`lbm.walls`) and the
+force sums in float64.
 """
 
 #: LLVM fast-math flags for every kernel: everything except ``nnan``/``ninf`` so that NaN
 #: still propagates into the per-plane statistics used for instability detection.
 FASTMATH = {"contract", "arcp", "reassoc", "nsz", "afn"}
+
+#: options of every jitted kernel function: the "python" error model would put a
+#: ZeroDivisionError branch on ``1 / rho`` (an early exit that blocks vectorisation)
+OPT = {"fastmath": FASTMATH, "error_model": "numpy"}
+#: options of the row functions, which allocate nothing: compiled without numba's reference
+#: counting, whose increfs/decrefs of the array arguments at every call are atomic
+#: instructions, and each one waits for the pending non-temporal stores (lbm.kernels.stores)
+ROW = {**OPT, "_nrt": False}

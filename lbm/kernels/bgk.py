@@ -26,8 +26,10 @@ def bgk_step(f, g, omega, omega_m, stats):
         Per z plane: min density, max ``u.u``, and a NaN-propagating sum.
 
     Each row is processed in blocks of at most ``rows.S`` cells: the 15 pulled populations
-    are read straight from ``f``, the collided cells go to a flat L1 row buffer, then one
-    copy loop per direction writes ``g`` (see the fast-path notes in :mod:`lbm.kernels.rows`).
+    are read straight from ``f``, the collided cells (computed in the type of ``f``) go to a
+    flat L1 row buffer, then one copy loop per direction writes ``g``, with non-temporal line
+    stores when ``g`` has at least ``stores.STREAM_MIN_BYTES`` (see the fast-path notes in
+    :mod:`lbm.kernels.rows` and :mod:`lbm.kernels.stores`).
     """
     nz, ny, nx = f.shape[1], f.shape[2], f.shape[3]
     ff = f.reshape(-1)
@@ -35,11 +37,11 @@ def bgk_step(f, g, omega, omega_m, stats):
     stream = g.nbytes >= STREAM_MIN_BYTES
     off = line_offset(gg)
     for z in prange(nz):
-        ob = np.empty(NROW * S)
+        ob = np.empty(NROW * S, f.dtype)
         offs = np.empty(Q, np.int64)
         wrap = np.empty(Q, np.int64)
         base = np.empty(Q, np.int64)
-        pend = np.empty(Q * LINE_BYTES // 4)
+        pend = np.empty(Q * LINE_BYTES // 4, f.dtype)
         pnext = np.full(Q, -1, np.int64)
         st = stats[z]
         st[0] = np.inf

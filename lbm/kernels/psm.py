@@ -72,11 +72,11 @@ def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, force_
     acc[:] = 0.0
     nchunk = acc.shape[0]
     for c in prange(nchunk):
-        ob = np.empty(NROW * S)
+        ob = np.empty(NROW * S, f.dtype)
         offs = np.empty(Q, np.int64)
         wrap = np.empty(Q, np.int64)
         base = np.empty(Q, np.int64)
-        pend = np.empty(Q * LINE_BYTES // 4)
+        pend = np.empty(Q * LINE_BYTES // 4, f.dtype)
         pnext = np.full(Q, -1, np.int64)
         for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
             st = stats[z]

@@ -4,14 +4,17 @@ A *row* is one line of cells ``(z, y, x0:x1)``. Two sets of building blocks live
 
 * The **fast path** of the bulk kernels :func:`lbm.kernels.bgk.bgk_step` and
   :func:`lbm.kernels.psm.psm_step` (second half of this module): each cell is computed fully
-  unrolled from the 15 populations read straight from ``f``, into one flat row buffer ``ob``
-  with the compile-time row stride :data:`S` (rows: populations, moments, PSM solid data; see
-  ``R_*``), which one copy loop per direction then writes to ``g``.
+  unrolled from the 15 populations read straight from ``f``, in the storage type (float32 or
+  float64), into one flat row buffer ``ob`` of that type with the compile-time row stride
+  :data:`S` (rows: populations, moments, PSM solid data; see ``R_*``), which one copy loop per
+  direction then writes to ``g`` (with non-temporal line stores on large grids,
+  :mod:`lbm.kernels.stores`).
 * The **general row functions** used by the platen pass (:mod:`lbm.walls`), on per-row scratch
   arrays: ``buf`` (Q, nx) pulled shifted populations, ``mom`` (5, nx) ``drho, ux, uy, uz,
   rho`` (Eqs. 11-12), ``sol`` (9, nx) PSM weights and solid velocities (:func:`solid_row`).
 
-Both compute the same collisions (the fast path is checked against them to round-off).
+Both compute the same collisions; tests/lbm/test_collision.py checks the fast path against a
+numpy transcription of the equations.
 
 Shifted equilibrium (Eq. 15 minus ``w_i``)::
 
@@ -24,8 +27,8 @@ is computed once.
 import numpy as np
 from numba import njit, uint64
 
-from lbm.kernels import FASTMATH
-from lbm.kernels.stores import LINE_BYTES, stream_line
+from lbm.kernels import FASTMATH, OPT, ROW
+from lbm.kernels.intrinsics import LINE_BYTES, bits_float, float_bits, stream_line, typed
 from lbm.lattice import OPP, E, Q, W
 
 PAIRS = np.array([q for q in range(1, Q) if q < OPP[q]], dtype=np.int64)
@@ -263,11 +266,6 @@ S = 1032
 R_RHO, R_UX, R_UY, R_UZ, R_U2 = 15, 16, 17, 18, 19
 R_BT, R_B1, R_V1, R_B2, R_V2 = 20, 21, 22, 25, 26  # R_V1/R_V2: x, y, z in three rows each
 NROW = 29
-OPT = {"fastmath": FASTMATH, "error_model": "numpy"}
-#: the row functions below allocate nothing and are compiled without numba's reference counting:
-#: its increfs/decrefs of array arguments, at every call, are atomic instructions, and each one
-#: waits for the pending non-temporal stores (:mod:`lbm.kernels.stores`)
-ROW = {**OPT, "_nrt": False}
 W0, W1, W7 = float(W[0]), float(W[1]), float(W[7])
 EX = E[:, 0].copy()
 EY = E[:, 1].copy()
@@ -286,8 +284,9 @@ def _moments15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12, f13, f14):
     jx = (f1 - f2) + ((f7 + f8 + f9 + f10) - (f11 + f12 + f13 + f14))
     jy = (f3 - f4) + ((f7 + f8 + f11 + f12) - (f9 + f10 + f13 + f14))
     jz = (f5 - f6) + ((f7 + f9 + f11 + f13) - (f8 + f10 + f12 + f14))
-    rho = 1.0 + drho
-    inv = 1.0 / rho
+    one = typed(1.0, f0)
+    rho = one + drho
+    inv = one / rho
     ux, uy, uz = jx * inv, jy * inv, jz * inv
     return drho, rho, ux, uy, uz, ux * ux + uy * uy + uz * uz
 
@@ -295,27 +294,31 @@ def _moments15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12, f13, f14):
 @njit(inline="always", **OPT)
 def _pair(fq, fo, w, eu, base, rho, omega, omega_m):
     """BGK/TRT collision of the pair ``(q, -q)``, ``eu = e_q . u`` (see collide_bgk_row)."""
-    even = w * (base + 4.5 * rho * eu * eu)
-    odd = w * 3.0 * rho * eu
-    dp = omega * (even - 0.5 * (fq + fo))
-    dm = omega_m * (odd - 0.5 * (fq - fo))
+    even = w * (base + typed(4.5, fq) * rho * eu * eu)
+    odd = w * typed(3.0, fq) * rho * eu
+    dp = omega * (even - typed(0.5, fq) * (fq + fo))
+    dm = omega_m * (odd - typed(0.5, fq) * (fq - fo))
     return fq + dp + dm, fo + dp - dm
 
 
 @njit(inline="always", **OPT)
 def _bgk15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12, f13, f14, omega, omega_m):
-    """BGK/TRT collision of one cell; returns the 15 populations, rho, u and u.u."""
+    """BGK/TRT collision of one cell; returns the 15 populations, rho, u and u.u.
+
+    Computes in the type of the populations (float32 or float64), as do all cell functions.
+    """
     drho, rho, ux, uy, uz, u2 = _moments15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11,
                                            f12, f13, f14)
-    base = drho - 1.5 * rho * u2
-    g0 = f0 + omega * (W0 * base - f0)
-    g1, g2 = _pair(f1, f2, W1, ux, base, rho, omega, omega_m)
-    g3, g4 = _pair(f3, f4, W1, uy, base, rho, omega, omega_m)
-    g5, g6 = _pair(f5, f6, W1, uz, base, rho, omega, omega_m)
-    g7, g14 = _pair(f7, f14, W7, ux + uy + uz, base, rho, omega, omega_m)
-    g8, g13 = _pair(f8, f13, W7, ux + uy - uz, base, rho, omega, omega_m)
-    g9, g12 = _pair(f9, f12, W7, ux - uy + uz, base, rho, omega, omega_m)
-    g10, g11 = _pair(f10, f11, W7, ux - uy - uz, base, rho, omega, omega_m)
+    w0, w1, w7 = typed(W0, f0), typed(W1, f0), typed(W7, f0)
+    base = drho - typed(1.5, f0) * rho * u2
+    g0 = f0 + omega * (w0 * base - f0)
+    g1, g2 = _pair(f1, f2, w1, ux, base, rho, omega, omega_m)
+    g3, g4 = _pair(f3, f4, w1, uy, base, rho, omega, omega_m)
+    g5, g6 = _pair(f5, f6, w1, uz, base, rho, omega, omega_m)
+    g7, g14 = _pair(f7, f14, w7, ux + uy + uz, base, rho, omega, omega_m)
+    g8, g13 = _pair(f8, f13, w7, ux + uy - uz, base, rho, omega, omega_m)
+    g9, g12 = _pair(f9, f12, w7, ux - uy + uz, base, rho, omega, omega_m)
+    g10, g11 = _pair(f10, f11, w7, ux - uy - uz, base, rho, omega, omega_m)
     return (g0, g1, g2, g3, g4, g5, g6, g7, g8, g9, g10, g11, g12, g13, g14,
             rho, ux, uy, uz, u2)
 
@@ -326,12 +329,13 @@ def _psm_pair(fq, fo, w, eu, e1, e2, base, bases, rho, oe, om, bt, b1, b2):
 
     ``oe = (1 - B) omega``, ``om = (1 - B) omega_m``, ``bases = B drho - 3/2 rho sum_s B_s U_s^2``.
     """
-    even = w * (base + 4.5 * rho * eu * eu)
-    odd = w * 3.0 * rho * eu
-    seven = w * (bases + 4.5 * rho * (b1 * e1 * e1 + b2 * e2 * e2))
-    sodd = w * 3.0 * rho * (b1 * e1 + b2 * e2)
-    dp = oe * (even - 0.5 * (fq + fo))
-    dm = om * (odd - 0.5 * (fq - fo))
+    c45, c3, h = typed(4.5, fq), typed(3.0, fq), typed(0.5, fq)
+    even = w * (base + c45 * rho * eu * eu)
+    odd = w * c3 * rho * eu
+    seven = w * (bases + c45 * rho * (b1 * e1 * e1 + b2 * e2 * e2))
+    sodd = w * c3 * rho * (b1 * e1 + b2 * e2)
+    dp = oe * (even - h * (fq + fo))
+    dm = om * (odd - h * (fq - fo))
     gq = fq + dp + dm + bt * (fo - fq) + seven + sodd - bt * (even - odd)
     go = fo + dp - dm + bt * (fq - fo) + seven - sodd - bt * (even + odd)
     return gq, go
@@ -343,23 +347,24 @@ def _psm15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12, f13, f14, omeg
     """Two-solid PSM collision of one cell (Eqs. 20-22); returns as :func:`_bgk15`."""
     drho, rho, ux, uy, uz, u2 = _moments15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11,
                                            f12, f13, f14)
-    base = drho - 1.5 * rho * u2
-    bases = bt * drho - 1.5 * rho * (b1 * (v1x * v1x + v1y * v1y + v1z * v1z)
+    w0, w1, w7, c15 = typed(W0, f0), typed(W1, f0), typed(W7, f0), typed(1.5, f0)
+    base = drho - c15 * rho * u2
+    bases = bt * drho - c15 * rho * (b1 * (v1x * v1x + v1y * v1y + v1z * v1z)
                                      + b2 * (v2x * v2x + v2y * v2y + v2z * v2z))
-    oe = (1.0 - bt) * omega
-    om = (1.0 - bt) * omega_m
+    oe = (typed(1.0, f0) - bt) * omega
+    om = (typed(1.0, f0) - bt) * omega_m
     # rest direction: f_-0 = f_0, so Omega^S_0 = f^eq_0(U_s) - f^eq_0(u)
-    g0 = f0 + oe * (W0 * base - f0) + W0 * bases - bt * W0 * base
-    g1, g2 = _psm_pair(f1, f2, W1, ux, v1x, v2x, base, bases, rho, oe, om, bt, b1, b2)
-    g3, g4 = _psm_pair(f3, f4, W1, uy, v1y, v2y, base, bases, rho, oe, om, bt, b1, b2)
-    g5, g6 = _psm_pair(f5, f6, W1, uz, v1z, v2z, base, bases, rho, oe, om, bt, b1, b2)
-    g7, g14 = _psm_pair(f7, f14, W7, ux + uy + uz, v1x + v1y + v1z, v2x + v2y + v2z,
+    g0 = f0 + oe * (w0 * base - f0) + w0 * bases - bt * w0 * base
+    g1, g2 = _psm_pair(f1, f2, w1, ux, v1x, v2x, base, bases, rho, oe, om, bt, b1, b2)
+    g3, g4 = _psm_pair(f3, f4, w1, uy, v1y, v2y, base, bases, rho, oe, om, bt, b1, b2)
+    g5, g6 = _psm_pair(f5, f6, w1, uz, v1z, v2z, base, bases, rho, oe, om, bt, b1, b2)
+    g7, g14 = _psm_pair(f7, f14, w7, ux + uy + uz, v1x + v1y + v1z, v2x + v2y + v2z,
                         base, bases, rho, oe, om, bt, b1, b2)
-    g8, g13 = _psm_pair(f8, f13, W7, ux + uy - uz, v1x + v1y - v1z, v2x + v2y - v2z,
+    g8, g13 = _psm_pair(f8, f13, w7, ux + uy - uz, v1x + v1y - v1z, v2x + v2y - v2z,
                         base, bases, rho, oe, om, bt, b1, b2)
-    g9, g12 = _psm_pair(f9, f12, W7, ux - uy + uz, v1x - v1y + v1z, v2x - v2y + v2z,
+    g9, g12 = _psm_pair(f9, f12, w7, ux - uy + uz, v1x - v1y + v1z, v2x - v2y + v2z,
                         base, bases, rho, oe, om, bt, b1, b2)
-    g10, g11 = _psm_pair(f10, f11, W7, ux - uy - uz, v1x - v1y - v1z, v2x - v2y - v2z,
+    g10, g11 = _psm_pair(f10, f11, w7, ux - uy - uz, v1x - v1y - v1z, v2x - v2y - v2z,
                          base, bases, rho, oe, om, bt, b1, b2)
     return (g0, g1, g2, g3, g4, g5, g6, g7, g8, g9, g10, g11, g12, g13, g14,
             rho, ux, uy, uz, u2)
@@ -395,20 +400,19 @@ def bgk_cells(ff, offs, x0, x1, ob, omega, omega_m):
     """BGK/TRT of local cells ``x0 <= x < x1`` of a row block; pulled ``f_q = ff[offs[q] + x]``.
 
     ``ff`` is the flattened population array, ``offs`` (15,) int64 the per-direction offsets,
-    ``ob`` the flat (NROW * S) float64 row buffer; writes rows 0..14 and R_RHO..R_U2.
+    ``ob`` the flat (NROW * S) row buffer of the same type as ``ff``; writes rows 0..14 and
+    R_RHO..R_U2. The arithmetic is in that type.
     """
     o0, o1, o2, o3, o4 = offs[0], offs[1], offs[2], offs[3], offs[4]
     o5, o6, o7, o8, o9 = offs[5], offs[6], offs[7], offs[8], offs[9]
     o10, o11, o12, o13, o14 = offs[10], offs[11], offs[12], offs[13], offs[14]
+    om, omm = typed(omega, ff), typed(omega_m, ff)
     for x in range(x0, x1):
-        r = _bgk15(np.float64(ff[uint64(o0 + x)]), np.float64(ff[uint64(o1 + x)]),
-                   np.float64(ff[uint64(o2 + x)]), np.float64(ff[uint64(o3 + x)]),
-                   np.float64(ff[uint64(o4 + x)]), np.float64(ff[uint64(o5 + x)]),
-                   np.float64(ff[uint64(o6 + x)]), np.float64(ff[uint64(o7 + x)]),
-                   np.float64(ff[uint64(o8 + x)]), np.float64(ff[uint64(o9 + x)]),
-                   np.float64(ff[uint64(o10 + x)]), np.float64(ff[uint64(o11 + x)]),
-                   np.float64(ff[uint64(o12 + x)]), np.float64(ff[uint64(o13 + x)]),
-                   np.float64(ff[uint64(o14 + x)]), omega, omega_m)
+        r = _bgk15(ff[uint64(o0 + x)], ff[uint64(o1 + x)], ff[uint64(o2 + x)],
+                   ff[uint64(o3 + x)], ff[uint64(o4 + x)], ff[uint64(o5 + x)],
+                   ff[uint64(o6 + x)], ff[uint64(o7 + x)], ff[uint64(o8 + x)],
+                   ff[uint64(o9 + x)], ff[uint64(o10 + x)], ff[uint64(o11 + x)],
+                   ff[uint64(o12 + x)], ff[uint64(o13 + x)], ff[uint64(o14 + x)], om, omm)
         _store_cell(ob, x, r)
 
 
@@ -418,15 +422,13 @@ def psm_cells(ff, offs, x0, x1, ob, omega, omega_m):
     o0, o1, o2, o3, o4 = offs[0], offs[1], offs[2], offs[3], offs[4]
     o5, o6, o7, o8, o9 = offs[5], offs[6], offs[7], offs[8], offs[9]
     o10, o11, o12, o13, o14 = offs[10], offs[11], offs[12], offs[13], offs[14]
+    om, omm = typed(omega, ff), typed(omega_m, ff)
     for x in range(x0, x1):
-        r = _psm15(np.float64(ff[uint64(o0 + x)]), np.float64(ff[uint64(o1 + x)]),
-                   np.float64(ff[uint64(o2 + x)]), np.float64(ff[uint64(o3 + x)]),
-                   np.float64(ff[uint64(o4 + x)]), np.float64(ff[uint64(o5 + x)]),
-                   np.float64(ff[uint64(o6 + x)]), np.float64(ff[uint64(o7 + x)]),
-                   np.float64(ff[uint64(o8 + x)]), np.float64(ff[uint64(o9 + x)]),
-                   np.float64(ff[uint64(o10 + x)]), np.float64(ff[uint64(o11 + x)]),
-                   np.float64(ff[uint64(o12 + x)]), np.float64(ff[uint64(o13 + x)]),
-                   np.float64(ff[uint64(o14 + x)]), omega, omega_m,
+        r = _psm15(ff[uint64(o0 + x)], ff[uint64(o1 + x)], ff[uint64(o2 + x)],
+                   ff[uint64(o3 + x)], ff[uint64(o4 + x)], ff[uint64(o5 + x)],
+                   ff[uint64(o6 + x)], ff[uint64(o7 + x)], ff[uint64(o8 + x)],
+                   ff[uint64(o9 + x)], ff[uint64(o10 + x)], ff[uint64(o11 + x)],
+                   ff[uint64(o12 + x)], ff[uint64(o13 + x)], ff[uint64(o14 + x)], om, omm,
                    ob[uint64(R_BT * S + x)], ob[uint64(R_B1 * S + x)], ob[uint64(R_B2 * S + x)],
                    ob[uint64(R_V1 * S + x)], ob[uint64((R_V1 + 1) * S + x)],
                    ob[uint64((R_V1 + 2) * S + x)], ob[uint64(R_V2 * S + x)],
@@ -531,7 +533,8 @@ def store_block(ob, gg, base, xb, n, stream, off, pend, pnext):
 
 @njit(inline="always", **OPT)
 def _order_key(bits):
-    """Map the bits of a float64 to an int64 with the same order (negative values reversed)."""
+    """Map the bits of a float64 to an int64 with the same order (negative values reversed);
+    the map is its own inverse."""
     return bits ^ ((bits >> 63) & 0x7FFFFFFFFFFFFFFF)
 
 
@@ -539,23 +542,23 @@ def _order_key(bits):
 def stats_block(ob, n, st):
     """Fold ``min rho``, ``max u.u`` and the NaN-propagating ``sum (rho - 1 + u.u)`` into ``st``.
 
-    The min/max are integer reductions on order-preserving keys of the float bits (float
+    The min/max are integer reductions on order-preserving keys of the float64 bits (float
     min/max reductions do not vectorise without ``nnan``); a NaN or inf anywhere makes the
     sum non-finite, which is what the instability check tests first.
     """
-    obi = ob.view(np.int64)
-    sti = st.view(np.int64)
-    kmin = _order_key(sti[0])
-    kmax = _order_key(sti[1])
+    kmin = _order_key(float_bits(st[0]))
+    kmax = _order_key(float_bits(st[1]))
     s = 0.0
     for x in range(n):
-        kr = _order_key(obi[uint64(R_RHO * S + x)])
-        ku = _order_key(obi[uint64(R_U2 * S + x)])
+        r = np.float64(ob[uint64(R_RHO * S + x)])
+        u2 = np.float64(ob[uint64(R_U2 * S + x)])
+        kr = _order_key(float_bits(r))
+        ku = _order_key(float_bits(u2))
         kmin = kr if kr < kmin else kmin
         kmax = ku if ku > kmax else kmax
-        s += (ob[uint64(R_RHO * S + x)] - 1.0) + ob[uint64(R_U2 * S + x)]
-    sti[0] = _order_key(kmin)
-    sti[1] = _order_key(kmax)
+        s += (r - 1.0) + u2
+    st[0] = bits_float(_order_key(kmin))
+    st[1] = bits_float(_order_key(kmax))
     st[2] += s
 
 

@@ -190,7 +190,7 @@ def _big_state(dtype, seed, nx=117):
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_bgk_step_equals_the_reference_equations(size, dtype):
     # fp64: fast-math reassociation only, measured max |g - ref| / max |ref| < 1e-15 (bound
-    # 1e-13); fp32 storage: the result is rounded to fp32 (measured 4e-8, bound 2 ulp).
+    # 1e-13); fp32: float32 arithmetic, measured 2.3e-7 = 2 ulp (bound 1e-6 = 8 ulp).
     # Long rows (nx > rows.S) are processed in several blocks.
     if size == "small":
         f = _random_state(shape=(5, 6, 117), seed=21, dtype=dtype)
@@ -200,7 +200,7 @@ def test_bgk_step_equals_the_reference_equations(size, dtype):
     bgk_step(f, g, 1.0 / 0.7, 1.0 / 0.7, np.zeros((f.shape[1], 3)))
     ref = _bgk_reference(f, 1.0 / 0.7)
     err = np.abs(g - ref).max() / np.abs(ref).max()
-    assert err < (1e-13 if dtype == np.float64 else 2 * np.finfo(np.float32).eps)
+    assert err < (1e-13 if dtype == np.float64 else 1e-6)
 
 
 def _solid_slots(shape, seed):
@@ -226,9 +226,9 @@ def _solid_slots(shape, seed):
 @pytest.mark.parametrize("size", ["small", "streamed"])
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_psm_step_equals_the_reference_equations(size, dtype):
-    # populations as in the BGK test (measured 7e-16 fp64, 5e-8 fp32); forces and torques:
-    # fast-math round-off of sums over ~1e5 cells (measured 1.3e-14 of the largest component;
-    # bound 1e-11)
+    # populations as in the BGK test (measured 7e-16 fp64, 2.5e-7 fp32); forces and torques:
+    # round-off of the sums over ~1e5 cells, fp64 measured 1.3e-14 of the largest component
+    # (bound 1e-11); fp32 moments: measured 5e-9 (bound 1e-6)
     f = _random_state(shape=(4, 12, 117), seed=23, dtype=dtype) if size == "small" \
         else _big_state(dtype, seed=23)
     nz, ny, nx = f.shape[1:]
@@ -240,6 +240,7 @@ def test_psm_step_equals_the_reference_equations(size, dtype):
              np.array([0, nx, 0, ny]), acc, np.zeros((nz, 3)))
     ref, ref_acc = _psm_reference(f, 0.8, eps, ids, centres, vels, omegas, period)
     err = np.abs(g - ref).max() / np.abs(ref).max()
-    assert err < (1e-13 if dtype == np.float64 else 2 * np.finfo(np.float32).eps)
+    assert err < (1e-13 if dtype == np.float64 else 1e-6)
     got = acc.sum(axis=0)
-    assert np.abs(got - ref_acc).max() < 1e-11 * np.abs(ref_acc).max()
+    bound = 1e-11 if dtype == np.float64 else 1e-6
+    assert np.abs(got - ref_acc).max() < bound * np.abs(ref_acc).max()
