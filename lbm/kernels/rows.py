@@ -292,80 +292,100 @@ def _moments15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12, f13, f14):
 
 
 @njit(inline="always", **OPT)
-def _pair(fq, fo, w, eu, base, rho, omega, omega_m):
-    """BGK/TRT collision of the pair ``(q, -q)``, ``eu = e_q . u`` (see collide_bgk_row)."""
-    even = w * (base + typed(4.5, fq) * rho * eu * eu)
-    odd = w * typed(3.0, fq) * rho * eu
-    dp = omega * (even - typed(0.5, fq) * (fq + fo))
-    dm = omega_m * (odd - typed(0.5, fq) * (fq - fo))
-    return fq + dp + dm, fo + dp - dm
+def _pair(fq, fo, w, eu, a, k, c, h, hm):
+    """BGK/TRT collision of the pair ``(q, -q)``, ``eu = e_q . u`` (see collide_bgk_row).
+
+    Split into the parts even and odd in ``e_q`` (``a = omega base``, ``k = 9/2 omega rho``,
+    ``c = 3 omega_m rho``, ``h = omega / 2``, ``hm = omega_m / 2``)::
+
+        even: omega (feq+ - (fq + fo)/2) = w (a + k eu^2) - h (fq + fo)
+        odd:  omega_m (feq- - (fq - fo)/2) = w c eu - hm (fq - fo)
+    """
+    sym = w * (a + k * eu * eu) - h * (fq + fo)
+    anti = w * c * eu - hm * (fq - fo)
+    return fq + sym + anti, fo + sym - anti
 
 
 @njit(inline="always", **OPT)
 def _bgk15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12, f13, f14, omega, omega_m):
-    """BGK/TRT collision of one cell; returns the 15 populations, rho, u and u.u.
+    """BGK/TRT collision of one cell (Eq. 13); returns the 15 populations, rho, u and u.u.
 
     Computes in the type of the populations (float32 or float64), as do all cell functions.
     """
     drho, rho, ux, uy, uz, u2 = _moments15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11,
                                            f12, f13, f14)
     w0, w1, w7 = typed(W0, f0), typed(W1, f0), typed(W7, f0)
+    h = typed(0.5, f0)
     base = drho - typed(1.5, f0) * rho * u2
-    g0 = f0 + omega * (w0 * base - f0)
-    g1, g2 = _pair(f1, f2, w1, ux, base, rho, omega, omega_m)
-    g3, g4 = _pair(f3, f4, w1, uy, base, rho, omega, omega_m)
-    g5, g6 = _pair(f5, f6, w1, uz, base, rho, omega, omega_m)
-    g7, g14 = _pair(f7, f14, w7, ux + uy + uz, base, rho, omega, omega_m)
-    g8, g13 = _pair(f8, f13, w7, ux + uy - uz, base, rho, omega, omega_m)
-    g9, g12 = _pair(f9, f12, w7, ux - uy + uz, base, rho, omega, omega_m)
-    g10, g11 = _pair(f10, f11, w7, ux - uy - uz, base, rho, omega, omega_m)
+    a = omega * base
+    k = typed(4.5, f0) * omega * rho
+    c = typed(3.0, f0) * omega_m * rho
+    hp, hm = h * omega, h * omega_m
+    g0 = f0 + (w0 * a - omega * f0)
+    g1, g2 = _pair(f1, f2, w1, ux, a, k, c, hp, hm)
+    g3, g4 = _pair(f3, f4, w1, uy, a, k, c, hp, hm)
+    g5, g6 = _pair(f5, f6, w1, uz, a, k, c, hp, hm)
+    g7, g14 = _pair(f7, f14, w7, ux + uy + uz, a, k, c, hp, hm)
+    g8, g13 = _pair(f8, f13, w7, ux + uy - uz, a, k, c, hp, hm)
+    g9, g12 = _pair(f9, f12, w7, ux - uy + uz, a, k, c, hp, hm)
+    g10, g11 = _pair(f10, f11, w7, ux - uy - uz, a, k, c, hp, hm)
     return (g0, g1, g2, g3, g4, g5, g6, g7, g8, g9, g10, g11, g12, g13, g14,
             rho, ux, uy, uz, u2)
 
 
 @njit(inline="always", **OPT)
-def _psm_pair(fq, fo, w, eu, e1, e2, base, bases, rho, oe, om, bt, b1, b2):
+def _psm_pair(fq, fo, w, eu, e1, e2, cb, k, r3, ke, ko, b1, b2, h, hm):
     """PSM collision of the pair ``(q, -q)`` (see collide_psm_row); ``e_s = e_q . U_s``.
 
-    ``oe = (1 - B) omega``, ``om = (1 - B) omega_m``, ``bases = B drho - 3/2 rho sum_s B_s U_s^2``.
+    The fluid part, ``(1 - B)`` times the BGK/TRT pair of :func:`_pair`, plus
+    ``sum_s B_s Omega^S`` (Eq. 20), regrouped into the parts even and odd in ``e_q``::
+
+        even: w (cb + k (ke eu^2 + b1 e1^2 + b2 e2^2)) - h (fq + fo)
+        odd:  w r3 (ko eu + b1 e1 + b2 e2) - hm (fq - fo)
+
+    with ``oe = (1 - B) omega``, ``om = (1 - B) omega_m``, ``cb = (oe - B) base + bases``,
+    ``k = 9/2 rho``, ``r3 = 3 rho``, ``ke = oe - B``, ``ko = om + B``, ``h = oe / 2``,
+    ``hm = om / 2 + B`` (``base``, ``bases``: see :func:`_psm15`).
     """
-    c45, c3, h = typed(4.5, fq), typed(3.0, fq), typed(0.5, fq)
-    even = w * (base + c45 * rho * eu * eu)
-    odd = w * c3 * rho * eu
-    seven = w * (bases + c45 * rho * (b1 * e1 * e1 + b2 * e2 * e2))
-    sodd = w * c3 * rho * (b1 * e1 + b2 * e2)
-    dp = oe * (even - h * (fq + fo))
-    dm = om * (odd - h * (fq - fo))
-    gq = fq + dp + dm + bt * (fo - fq) + seven + sodd - bt * (even - odd)
-    go = fo + dp - dm + bt * (fq - fo) + seven - sodd - bt * (even + odd)
-    return gq, go
+    sym = w * (cb + k * (ke * eu * eu + b1 * e1 * e1 + b2 * e2 * e2)) - h * (fq + fo)
+    anti = w * r3 * (ko * eu + b1 * e1 + b2 * e2) - hm * (fq - fo)
+    return fq + sym + anti, fo + sym - anti
 
 
 @njit(inline="always", **OPT)
 def _psm15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12, f13, f14, omega, omega_m,
            bt, b1, b2, v1x, v1y, v1z, v2x, v2y, v2z):
-    """Two-solid PSM collision of one cell (Eqs. 20-22); returns as :func:`_bgk15`."""
+    """Two-solid PSM collision of one cell (Eqs. 20-22); returns as :func:`_bgk15`.
+
+    ``base = drho - 3/2 rho u.u`` and ``bases = B drho - 3/2 rho sum_s B_s U_s.U_s`` are the
+    velocity-independent parts of the equilibria, ``w (base + 9/2 rho (e.u)^2 + 3 rho e.u)``.
+    """
     drho, rho, ux, uy, uz, u2 = _moments15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11,
                                            f12, f13, f14)
     w0, w1, w7, c15 = typed(W0, f0), typed(W1, f0), typed(W7, f0), typed(1.5, f0)
+    h = typed(0.5, f0)
     base = drho - c15 * rho * u2
     bases = bt * drho - c15 * rho * (b1 * (v1x * v1x + v1y * v1y + v1z * v1z)
                                      + b2 * (v2x * v2x + v2y * v2y + v2z * v2z))
     oe = (typed(1.0, f0) - bt) * omega
     om = (typed(1.0, f0) - bt) * omega_m
+    ke, ko = oe - bt, om + bt
+    cb = ke * base + bases
+    k, r3 = typed(4.5, f0) * rho, typed(3.0, f0) * rho
+    hp, hm = h * oe, h * om + bt
     # rest direction: f_-0 = f_0, so Omega^S_0 = f^eq_0(U_s) - f^eq_0(u)
-    g0 = f0 + oe * (w0 * base - f0) + w0 * bases - bt * w0 * base
-    g1, g2 = _psm_pair(f1, f2, w1, ux, v1x, v2x, base, bases, rho, oe, om, bt, b1, b2)
-    g3, g4 = _psm_pair(f3, f4, w1, uy, v1y, v2y, base, bases, rho, oe, om, bt, b1, b2)
-    g5, g6 = _psm_pair(f5, f6, w1, uz, v1z, v2z, base, bases, rho, oe, om, bt, b1, b2)
+    g0 = f0 + (w0 * cb - oe * f0)
+    g1, g2 = _psm_pair(f1, f2, w1, ux, v1x, v2x, cb, k, r3, ke, ko, b1, b2, hp, hm)
+    g3, g4 = _psm_pair(f3, f4, w1, uy, v1y, v2y, cb, k, r3, ke, ko, b1, b2, hp, hm)
+    g5, g6 = _psm_pair(f5, f6, w1, uz, v1z, v2z, cb, k, r3, ke, ko, b1, b2, hp, hm)
     g7, g14 = _psm_pair(f7, f14, w7, ux + uy + uz, v1x + v1y + v1z, v2x + v2y + v2z,
-                        base, bases, rho, oe, om, bt, b1, b2)
+                        cb, k, r3, ke, ko, b1, b2, hp, hm)
     g8, g13 = _psm_pair(f8, f13, w7, ux + uy - uz, v1x + v1y - v1z, v2x + v2y - v2z,
-                        base, bases, rho, oe, om, bt, b1, b2)
+                        cb, k, r3, ke, ko, b1, b2, hp, hm)
     g9, g12 = _psm_pair(f9, f12, w7, ux - uy + uz, v1x - v1y + v1z, v2x - v2y + v2z,
-                        base, bases, rho, oe, om, bt, b1, b2)
+                        cb, k, r3, ke, ko, b1, b2, hp, hm)
     g10, g11 = _psm_pair(f10, f11, w7, ux - uy - uz, v1x - v1y - v1z, v2x - v2y - v2z,
-                         base, bases, rho, oe, om, bt, b1, b2)
+                         cb, k, r3, ke, ko, b1, b2, hp, hm)
     return (g0, g1, g2, g3, g4, g5, g6, g7, g8, g9, g10, g11, g12, g13, g14,
             rho, ux, uy, uz, u2)
 
@@ -571,6 +591,21 @@ def block_has_solid(epsf, e0, vol, n):
     return s > 0.0
 
 
+@njit(inline="always", **OPT)
+def _run_end(cov, c0, ids, i0, x, x1):
+    """End of the run of cells ``x <= x' < end <= x1`` that are all empty (``cov[c0 + x'] <= 0``)
+    or all covered by the same particle ``ids[i0 + x']``."""
+    covered = cov[uint64(c0 + x)] > 0.0
+    p = ids[uint64(i0 + x)]
+    end = x + 1
+    while end < x1:
+        c = cov[uint64(c0 + end)] > 0.0
+        if c != covered or (covered and ids[uint64(i0 + end)] != p):
+            break
+        end += 1
+    return end
+
+
 @njit(**ROW)
 def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, period, iperiod,
                 ob):
@@ -578,38 +613,41 @@ def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, per
 
     Same quantities as :func:`solid_row`; an empty slot (``eps = 0``) gets weight and velocity
     0. ``iperiod`` is ``1/period`` (0 where not periodic). The weights take one vectorised
-    loop; the velocities one loop per slot that reloads the particle data only when the
-    particle changes along the row.
+    loop, ``B_s = eps_s tm / (1 - eps_1 - eps_2 + tm)`` (Eq. 22 times ``eps_s / (eps_1 +
+    eps_2)``). The velocities ``U_s = v + omega x r`` (``r`` from the particle centre) one
+    branch-free loop per run of cells of one particle (or of empty cells, ``U_s = 0``), along
+    which ``U_x`` is constant and ``U_y``, ``U_z`` depend on ``r_x`` only.
     """
     for x in range(n):
         e1 = np.float64(epsf[uint64(e0 + x)])
         e2 = np.float64(epsf[uint64(vol + e0 + x)])
-        et = e1 + e2
-        bt = et * tm / ((1.0 - et) + tm)
-        sc = bt / max(et, 1e-30)
-        ob[uint64(R_BT * S + x)] = bt
+        sc = tm / ((1.0 - (e1 + e2)) + tm)
+        ob[uint64(R_BT * S + x)] = (e1 + e2) * sc
         ob[uint64(R_B1 * S + x)] = e1 * sc
         ob[uint64(R_B2 * S + x)] = e2 * sc
     for s in range(2):
         rv = R_V1 if s == 0 else R_V2
-        p = -1
-        cx = cy = cz = vx = vy = vz = ox = oy = oz = 0.0
-        for x in range(n):
-            ux = uy = uz = 0.0
-            if epsf[uint64(s * vol + e0 + x)] > 0.0:
-                q = idsf[uint64(s * vol + e0 + x)]
-                if q != p:
-                    p = q
-                    cx, cy, cz = centres[p, 0], centres[p, 1], centres[p, 2]
-                    vx, vy, vz = vels[p, 0], vels[p, 1], vels[p, 2]
-                    ox, oy, oz = omegas[p, 0], omegas[p, 1], omegas[p, 2]
-                rx, ry, rz = _min_image(xb + x - cx, y - cy, z - cz, period, iperiod)
-                ux = vx + oy * rz - oz * ry
-                uy = vy + oz * rx - ox * rz
-                uz = vz + ox * ry - oy * rx
-            ob[uint64(rv * S + x)] = ux
-            ob[uint64((rv + 1) * S + x)] = uy
-            ob[uint64((rv + 2) * S + x)] = uz
+        i0 = s * vol + e0
+        x = 0
+        while x < n:
+            end = _run_end(epsf, i0, idsf, i0, x, n)
+            cx = ux = uy = uz = ky = kz = 0.0  # U = (ux, uy + ky r_x, uz + kz r_x)
+            if epsf[uint64(i0 + x)] > 0.0:
+                p = idsf[uint64(i0 + x)]
+                cx = centres[p, 0]
+                _, ry, rz = _min_image(0.0, y - centres[p, 1], z - centres[p, 2], period, iperiod)
+                ox, oy, oz = omegas[p, 0], omegas[p, 1], omegas[p, 2]
+                ux = vels[p, 0] + oy * rz - oz * ry
+                uy = vels[p, 1] - ox * rz
+                uz = vels[p, 2] + ox * ry
+                ky, kz = oz, -oy
+            for i in range(x, end):
+                rx = xb + i - cx
+                rx -= period[0] * np.rint(rx * iperiod[0])
+                ob[uint64(rv * S + i)] = ux
+                ob[uint64((rv + 1) * S + i)] = uy + ky * rx
+                ob[uint64((rv + 2) * S + i)] = uz + kz * rx
+            x = end
 
 
 @njit(inline="always", **OPT)
@@ -623,39 +661,37 @@ def _min_image(rx, ry, rz, period, iperiod):
 def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, period, iperiod, acc, chunk):
     """Eqs. (23)-(24) of local cells ``x0 <= x < x1`` into ``acc[chunk]`` (as :func:`solid_row`).
 
-    Reads the pre-collision moments, the slot weights and the solid velocities of ``ob``.
-    Consecutive cells of the same particle are summed in registers first (one ``acc`` update
-    per run of cells).
+    Reads the pre-collision moments, the slot weights and the solid velocities of ``ob``. The
+    cells of one run of a particle are summed in one vectorised reduction, then added to
+    ``acc`` once.
     """
     for s in range(2):
         rb = R_B1 if s == 0 else R_B2
         rv = R_V1 if s == 0 else R_V2
-        p = -1
-        cx = cy = cz = 0.0
-        sx = sy = sz = tx = ty = tz = 0.0
-        for x in range(x0, x1):
-            b = ob[uint64(rb * S + x)]
-            if b > 0.0:
-                q = idsf[uint64(s * vol + e0 + x)]
-                if q != p:
-                    if p >= 0:
-                        _add6(acc, chunk, p, sx, sy, sz, tx, ty, tz)
-                    p = q
-                    sx = sy = sz = tx = ty = tz = 0.0
-                    cx, cy, cz = centres[p, 0], centres[p, 1], centres[p, 2]
-                rx, ry, rz = _min_image(xb + x - cx, y - cy, z - cz, period, iperiod)
-                br = b * ob[uint64(R_RHO * S + x)]
-                fx = br * (ob[uint64(R_UX * S + x)] - ob[uint64(rv * S + x)])
-                fy = br * (ob[uint64(R_UY * S + x)] - ob[uint64((rv + 1) * S + x)])
-                fz = br * (ob[uint64(R_UZ * S + x)] - ob[uint64((rv + 2) * S + x)])
-                sx += fx
-                sy += fy
-                sz += fz
-                tx += ry * fz - rz * fy
-                ty += rz * fx - rx * fz
-                tz += rx * fy - ry * fx
-        if p >= 0:
-            _add6(acc, chunk, p, sx, sy, sz, tx, ty, tz)
+        i0 = s * vol + e0
+        x = x0
+        while x < x1:
+            end = _run_end(ob, rb * S, idsf, i0, x, x1)
+            if ob[uint64(rb * S + x)] > 0.0:
+                p = idsf[uint64(i0 + x)]
+                cx = centres[p, 0]
+                _, ry, rz = _min_image(0.0, y - centres[p, 1], z - centres[p, 2], period, iperiod)
+                sx = sy = sz = tx = ty = tz = 0.0
+                for i in range(x, end):
+                    rx = xb + i - cx
+                    rx -= period[0] * np.rint(rx * iperiod[0])
+                    br = np.float64(ob[uint64(rb * S + i)]) * ob[uint64(R_RHO * S + i)]
+                    fx = br * (ob[uint64(R_UX * S + i)] - ob[uint64(rv * S + i)])
+                    fy = br * (ob[uint64(R_UY * S + i)] - ob[uint64((rv + 1) * S + i)])
+                    fz = br * (ob[uint64(R_UZ * S + i)] - ob[uint64((rv + 2) * S + i)])
+                    sx += fx
+                    sy += fy
+                    sz += fz
+                    tx += ry * fz - rz * fy
+                    ty += rz * fx - rx * fz
+                    tz += rx * fy - ry * fx
+                _add6(acc, chunk, p, sx, sy, sz, tx, ty, tz)
+            x = end
 
 
 @njit(inline="always", **OPT)
