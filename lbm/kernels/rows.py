@@ -616,12 +616,15 @@ def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, per
     loop, ``B_s = eps_s tm / (1 - eps_1 - eps_2 + tm)`` (Eq. 22 times ``eps_s / (eps_1 +
     eps_2)``). The velocities ``U_s = v + omega x r`` (``r`` from the particle centre) one
     branch-free loop per run of cells of one particle (or of empty cells, ``U_s = 0``), along
-    which ``U_x`` is constant and ``U_y``, ``U_z`` depend on ``r_x`` only.
+    which ``U_x`` is constant and ``U_y``, ``U_z`` depend on ``r_x`` only. Computed in the type of
+    ``ob`` (the particle data per run in float64).
     """
+    one, t = typed(1.0, ob), typed(tm, ob)
+    px, ipx = typed(period[0], ob), typed(iperiod[0], ob)
     for x in range(n):
-        e1 = np.float64(epsf[uint64(e0 + x)])
-        e2 = np.float64(epsf[uint64(vol + e0 + x)])
-        sc = tm / ((1.0 - (e1 + e2)) + tm)
+        e1 = typed(epsf[uint64(e0 + x)], ob)
+        e2 = typed(epsf[uint64(vol + e0 + x)], ob)
+        sc = t / ((one - (e1 + e2)) + t)
         ob[uint64(R_BT * S + x)] = (e1 + e2) * sc
         ob[uint64(R_B1 * S + x)] = e1 * sc
         ob[uint64(R_B2 * S + x)] = e2 * sc
@@ -641,9 +644,11 @@ def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, per
                 uy = vels[p, 1] - ox * rz
                 uz = vels[p, 2] + ox * ry
                 ky, kz = oz, -oy
+            ux, uy, uz, ky, kz = (typed(ux, ob), typed(uy, ob), typed(uz, ob), typed(ky, ob),
+                                  typed(kz, ob))
             for i in range(x, end):
-                rx = xb + i - cx
-                rx -= period[0] * np.rint(rx * iperiod[0])
+                rx = typed(xb + i - cx, ob)
+                rx -= px * np.rint(rx * ipx)
                 ob[uint64(rv * S + i)] = ux
                 ob[uint64((rv + 1) * S + i)] = uy + ky * rx
                 ob[uint64((rv + 2) * S + i)] = uz + kz * rx
@@ -662,9 +667,10 @@ def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, period, iperiod, a
     """Eqs. (23)-(24) of local cells ``x0 <= x < x1`` into ``acc[chunk]`` (as :func:`solid_row`).
 
     Reads the pre-collision moments, the slot weights and the solid velocities of ``ob``. The
-    cells of one run of a particle are summed in one vectorised reduction, then added to
-    ``acc`` once.
+    cells of one run of a particle are summed in one vectorised reduction in the type of
+    ``ob``, then added to ``acc`` (float64) once.
     """
+    px, ipx = typed(period[0], ob), typed(iperiod[0], ob)
     for s in range(2):
         rb = R_B1 if s == 0 else R_B2
         rv = R_V1 if s == 0 else R_V2
@@ -676,11 +682,12 @@ def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, period, iperiod, a
                 p = idsf[uint64(i0 + x)]
                 cx = centres[p, 0]
                 _, ry, rz = _min_image(0.0, y - centres[p, 1], z - centres[p, 2], period, iperiod)
-                sx = sy = sz = tx = ty = tz = 0.0
+                ry, rz = typed(ry, ob), typed(rz, ob)
+                sx = sy = sz = tx = ty = tz = typed(0.0, ob)
                 for i in range(x, end):
-                    rx = xb + i - cx
-                    rx -= period[0] * np.rint(rx * iperiod[0])
-                    br = np.float64(ob[uint64(rb * S + i)]) * ob[uint64(R_RHO * S + i)]
+                    rx = typed(xb + i - cx, ob)
+                    rx -= px * np.rint(rx * ipx)
+                    br = ob[uint64(rb * S + i)] * ob[uint64(R_RHO * S + i)]
                     fx = br * (ob[uint64(R_UX * S + i)] - ob[uint64(rv * S + i)])
                     fy = br * (ob[uint64(R_UY * S + i)] - ob[uint64((rv + 1) * S + i)])
                     fz = br * (ob[uint64(R_UZ * S + i)] - ob[uint64((rv + 2) * S + i)])

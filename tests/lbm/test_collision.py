@@ -226,9 +226,10 @@ def _solid_slots(shape, seed):
 @pytest.mark.parametrize("size", ["small", "streamed"])
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_psm_step_equals_the_reference_equations(size, dtype):
-    # populations as in the BGK test (measured 7e-16 fp64, 2.5e-7 fp32); forces and torques:
-    # round-off of the sums over ~1e5 cells, fp64 measured 1.3e-14 of the largest component
-    # (bound 1e-11); fp32 moments: measured 5e-9 (bound 1e-6)
+    # populations as in the BGK test (measured 7e-16 fp64, 4.5e-7 = 4 ulp fp32); forces and
+    # torques: round-off of the sums over ~1e5 cells, fp64 measured 1.3e-14 of the largest
+    # component (bound 1e-11); fp32 (float32 solid velocities and run sums) measured 2e-7
+    # (bound 1e-6)
     f = _random_state(shape=(4, 12, 117), seed=23, dtype=dtype) if size == "small" \
         else _big_state(dtype, seed=23)
     nz, ny, nx = f.shape[1:]
