@@ -29,7 +29,7 @@ import numpy as np
 from benchmarks import lbmpy_peer, ours
 from benchmarks.bandwidth import measure_bandwidth
 from benchmarks.packing import fcc_bed, paper_monolayer, solid_indicator
-from benchmarks.roofline import population_bytes, roofline_mlups
+from benchmarks.roofline import ITEMSIZE, Q, population_bytes, roofline_mlups
 
 DEFAULT_SIDE = 208  # 9.0 M cells: 2.16 GB of fp64 / 1.08 GB of fp32 populations (two grids)
 PEER_KIND = {"bgk": "srt", "psm": "psm"}
@@ -250,7 +250,7 @@ def run(args) -> dict:
     for prec in precisions:
         for kind in ("bgk", "psm"):
             mine, peers = _measure(kind, prec, shape, threads, args, solid)
-            entry = _our_entry(kind, prec, mine, bw["copy_gb_s"])
+            entry = _our_entry(kind, prec, mine, bw["copy_gb_s"], cells)
             entry.update(_peer_entry(kind, prec, peers, bw["copy_gb_s"], mine["mlups"]))
             kernels.append(entry)
     report["kernels"] = kernels
@@ -269,13 +269,21 @@ def run(args) -> dict:
                           "best of 10, arrays of bandwidth.array_bytes each",
         "bytes_per_update": "STREAM convention like the bandwidth: 15 pdfs read + 15 written "
                             "(240 B fp64, 120 B fp32) + per-cell solid data read by the PSM "
-                            "kernel; the write-allocate is paid but not counted on both sides",
+                            "kernel; the write-allocate is not counted on either side (ours "
+                            "avoids it with non-temporal stores when streaming_stores is true, "
+                            "the peer's ordinary stores pay it)",
     }
     return report
 
 
-def _our_entry(kind: str, prec: str, mine: dict, bandwidth_gb_s: float) -> dict:
-    """Report entry of one of our kernels: MLUPS, bytes per update, roofline and its fraction."""
+def _our_entry(kind: str, prec: str, mine: dict, bandwidth_gb_s: float, cells: int) -> dict:
+    """Report entry of one of our kernels: MLUPS, bytes per update, roofline and its fraction.
+
+    ``streaming_stores``: whether the kernel writes ``g`` with non-temporal stores on this grid
+    (``lbm.kernels.stores.STREAM_MIN_BYTES``), i.e. without the write-allocate.
+    """
+    from lbm.kernels.stores import STREAM_MIN_BYTES
+
     extra = OUR_PSM_EXTRA if kind == "psm" else {}
     nbytes = population_bytes(prec, write_allocate=False) + sum(extra.values())
     roof = roofline_mlups(bandwidth_gb_s, nbytes)
@@ -285,6 +293,7 @@ def _our_entry(kind: str, prec: str, mine: dict, bandwidth_gb_s: float) -> dict:
                  population_bytes(prec, write_allocate=True) + sum(extra.values()),
              "extra_bytes_read": extra, "roofline_mlups": roof,
              "roofline_fraction": _ratio(mine["mlups"], roof),
+             "streaming_stores": bool(Q * cells * ITEMSIZE[prec] >= STREAM_MIN_BYTES),
              "seconds_per_step": mine["seconds_per_step"]}
     for key in ("bed", "error"):
         if key in mine:

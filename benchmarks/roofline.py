@@ -20,7 +20,8 @@ as bytes read + bytes written, so it pays the write-allocate without counting it
 two-grid kernel counted at 240 B. Roofline MLUPS = bandwidth / bytes per update is therefore
 consistent for two-grid kernels. An in-place (AA-pattern / esoteric-pull) kernel or one with
 non-temporal stores avoids the write-allocate and can legitimately exceed this roofline by up to
-360/240 = 1.5x; the 360 B figure is reported too (``bytes_per_update_with_write_allocate``).
+360/240 = 1.5x; the 360 B figure is reported too (``bytes_per_update_with_write_allocate``). Our
+kernels use non-temporal stores on grids of at least ``lbm.kernels.stores.STREAM_MIN_BYTES``.
 """
 
 from __future__ import annotations
