@@ -1,12 +1,14 @@
 """LLVM-level helpers that numba does not provide, for the bulk kernels.
 
-* :func:`stream_line`, :func:`sfence`: non-temporal stores of whole 64-byte lines
+* :func:`stream_line`, :func:`fence`: non-temporal stores of whole 64-byte lines
   (see :mod:`lbm.kernels.stores`);
 * :func:`typed`: a constant in the floating type of an array or scalar, so that the same cell
   code computes in float32 for fp32 storage and in float64 for fp64 (a Python float literal
   would promote every float32 expression to float64);
 * :func:`float_bits`, :func:`bits_float`: the bits of a float64 as an int64 and back.
 """
+
+import platform
 
 import numpy as np
 from llvmlite import ir
@@ -15,6 +17,7 @@ from numba.extending import intrinsic, overload
 
 #: bytes of one cache line (and of one streamed vector)
 LINE_BYTES = 64
+_X86 = platform.machine().lower() in ("x86_64", "amd64")
 
 
 @intrinsic
@@ -51,14 +54,19 @@ def stream_line(typingctx, dst, di, src, si):
 
 
 @intrinsic
-def sfence(typingctx):
-    """Store fence: orders this thread's earlier non-temporal stores before later stores."""
+def fence(typingctx):
+    """Store fence that also orders the weakly ordered non-temporal stores: ``sfence`` on x86-64
+    (LLVM's ``fence seq_cst`` becomes a locked ``or`` there, which is not documented to drain
+    them), ``fence seq_cst`` elsewhere."""
     sig = types.void()
 
     def codegen(context, builder, signature, args):
-        fn = builder.module.declare_intrinsic("llvm.x86.sse.sfence",
-                                              fnty=ir.FunctionType(ir.VoidType(), []))
-        builder.call(fn, [])
+        if _X86:
+            fn = builder.module.declare_intrinsic("llvm.x86.sse.sfence",
+                                                  fnty=ir.FunctionType(ir.VoidType(), []))
+            builder.call(fn, [])
+        else:
+            builder.fence("seq_cst")
         return context.get_dummy_value()
 
     return sig, codegen

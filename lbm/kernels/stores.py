@@ -4,7 +4,7 @@ A two-grid kernel that writes ``g`` with ordinary stores makes the memory system
 line of ``g`` before it is overwritten (write-allocate): 360 B of traffic per fp64 D3Q15 update
 instead of 240 B. A non-temporal store writes a full line without reading it
 (:func:`lbm.kernels.intrinsics.stream_line`). Non-temporal stores are weakly ordered: a thread
-issues an ``sfence`` after its last one, before the results are read by another thread.
+issues a fence after its last one, before the results are read by another thread.
 
 They only pay when the grid does not stay in the last-level cache (a non-temporal store evicts
 the line): the kernels use them when ``g`` has at least :data:`STREAM_MIN_BYTES`.
@@ -13,7 +13,7 @@ the line): the kernels use them when ``g`` has at least :data:`STREAM_MIN_BYTES`
 from numba import njit, uint64
 
 from lbm.kernels import ROW
-from lbm.kernels.intrinsics import LINE_BYTES, sfence
+from lbm.kernels.intrinsics import LINE_BYTES, fence
 
 #: smallest population grid (bytes) written with streaming stores; twice the 32 MiB L3 of the
 #: reference machine: below that, ``f`` and ``g`` may both stay in the cache
@@ -29,7 +29,8 @@ def line_offset(a):
 @njit(**ROW)
 def flush_rows(dst, off, pend, pnext):
     """Write the pending partial lines left by :func:`lbm.kernels.rows.store_block` with
-    ordinary stores, then :func:`sfence`: once per thread, after its last row.
+    ordinary stores, then a :func:`lbm.kernels.intrinsics.fence`: once per thread, after its
+    last row.
 
     ``pend[q * L : (q + 1) * L]`` holds the start of the line of direction ``q`` that ends
     before ``dst[pnext[q]]`` (``pnext[q] = -1``: nothing pending); ``off`` is
@@ -42,4 +43,4 @@ def flush_rows(dst, off, pend, pnext):
             for i in range(k):
                 dst[uint64(pnext[q] - k + i)] = pend[uint64(q * line + i)]
             pnext[q] = -1
-    sfence()
+    fence()
