@@ -4,6 +4,7 @@ import numpy as np
 from numba import njit, prange
 
 from lbm.kernels.rows import NROW, OPT, S, collide_block, row_offsets, stats_block, store_block
+from lbm.kernels.stores import LINE_BYTES, STREAM_MIN_BYTES, flush_rows, line_offset
 from lbm.lattice import Q
 
 
@@ -25,17 +26,23 @@ def bgk_step(f, g, omega, omega_m, stats):
         Per z plane: min density, max ``u.u``, and a NaN-propagating sum.
 
     Each row is processed in blocks of at most ``rows.S`` cells: the 15 pulled populations
-    are read straight from ``f``, the collided cells go to a flat L1 row buffer, then one
-    copy loop per direction writes ``g`` (see the fast-path notes in :mod:`lbm.kernels.rows`).
+    are read straight from ``f``, the collided cells (computed in the type of ``f``) go to a
+    flat L1 row buffer, then one copy loop per direction writes ``g``, with non-temporal line
+    stores when ``g`` has at least ``stores.STREAM_MIN_BYTES`` (see the fast-path notes in
+    :mod:`lbm.kernels.rows` and :mod:`lbm.kernels.stores`).
     """
     nz, ny, nx = f.shape[1], f.shape[2], f.shape[3]
     ff = f.reshape(-1)
     gg = g.reshape(-1)
+    stream = g.nbytes >= STREAM_MIN_BYTES
+    off = line_offset(gg)
     for z in prange(nz):
-        ob = np.empty(NROW * S)
+        ob = np.empty(NROW * S, f.dtype)
         offs = np.empty(Q, np.int64)
         wrap = np.empty(Q, np.int64)
         base = np.empty(Q, np.int64)
+        pend = np.empty(Q * LINE_BYTES // 4, f.dtype)
+        pnext = np.full(Q, -1, np.int64)
         st = stats[z]
         st[0] = np.inf
         st[1] = 0.0
@@ -46,4 +53,6 @@ def bgk_step(f, g, omega, omega_m, stats):
                 n = min(S, nx - xb)
                 collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, False)
                 stats_block(ob, n, st)
-                store_block(ob, gg, base, xb, n)
+                store_block(ob, gg, base, xb, n, stream, off, pend, pnext)
+        if stream:
+            flush_rows(gg, off, pend, pnext)

@@ -4,14 +4,17 @@ A *row* is one line of cells ``(z, y, x0:x1)``. Two sets of building blocks live
 
 * The **fast path** of the bulk kernels :func:`lbm.kernels.bgk.bgk_step` and
   :func:`lbm.kernels.psm.psm_step` (second half of this module): each cell is computed fully
-  unrolled from the 15 populations read straight from ``f``, into one flat row buffer ``ob``
-  with the compile-time row stride :data:`S` (rows: populations, moments, PSM solid data; see
-  ``R_*``), which one copy loop per direction then writes to ``g``.
+  unrolled from the 15 populations read straight from ``f``, in the storage type (float32 or
+  float64), into one flat row buffer ``ob`` of that type with the compile-time row stride
+  :data:`S` (rows: populations, moments, PSM solid data; see ``R_*``), which one copy loop per
+  direction then writes to ``g`` (with non-temporal line stores on large grids,
+  :mod:`lbm.kernels.stores`).
 * The **general row functions** used by the platen pass (:mod:`lbm.walls`), on per-row scratch
   arrays: ``buf`` (Q, nx) pulled shifted populations, ``mom`` (5, nx) ``drho, ux, uy, uz,
   rho`` (Eqs. 11-12), ``sol`` (9, nx) PSM weights and solid velocities (:func:`solid_row`).
 
-Both compute the same collisions (the fast path is checked against them to round-off).
+Both compute the same collisions; tests/lbm/test_collision.py checks the fast path against a
+numpy transcription of the equations.
 
 Shifted equilibrium (Eq. 15 minus ``w_i``)::
 
@@ -24,7 +27,8 @@ is computed once.
 import numpy as np
 from numba import njit, uint64
 
-from lbm.kernels import FASTMATH
+from lbm.kernels import FASTMATH, OPT, ROW
+from lbm.kernels.intrinsics import LINE_BYTES, bits_float, float_bits, stream_line, typed
 from lbm.lattice import OPP, E, Q, W
 
 PAIRS = np.array([q for q in range(1, Q) if q < OPP[q]], dtype=np.int64)
@@ -262,7 +266,6 @@ S = 1032
 R_RHO, R_UX, R_UY, R_UZ, R_U2 = 15, 16, 17, 18, 19
 R_BT, R_B1, R_V1, R_B2, R_V2 = 20, 21, 22, 25, 26  # R_V1/R_V2: x, y, z in three rows each
 NROW = 29
-OPT = {"fastmath": FASTMATH, "error_model": "numpy"}
 W0, W1, W7 = float(W[0]), float(W[1]), float(W[7])
 EX = E[:, 0].copy()
 EY = E[:, 1].copy()
@@ -281,81 +284,108 @@ def _moments15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12, f13, f14):
     jx = (f1 - f2) + ((f7 + f8 + f9 + f10) - (f11 + f12 + f13 + f14))
     jy = (f3 - f4) + ((f7 + f8 + f11 + f12) - (f9 + f10 + f13 + f14))
     jz = (f5 - f6) + ((f7 + f9 + f11 + f13) - (f8 + f10 + f12 + f14))
-    rho = 1.0 + drho
-    inv = 1.0 / rho
+    one = typed(1.0, f0)
+    rho = one + drho
+    inv = one / rho
     ux, uy, uz = jx * inv, jy * inv, jz * inv
     return drho, rho, ux, uy, uz, ux * ux + uy * uy + uz * uz
 
 
 @njit(inline="always", **OPT)
-def _pair(fq, fo, w, eu, base, rho, omega, omega_m):
-    """BGK/TRT collision of the pair ``(q, -q)``, ``eu = e_q . u`` (see collide_bgk_row)."""
-    even = w * (base + 4.5 * rho * eu * eu)
-    odd = w * 3.0 * rho * eu
-    dp = omega * (even - 0.5 * (fq + fo))
-    dm = omega_m * (odd - 0.5 * (fq - fo))
-    return fq + dp + dm, fo + dp - dm
+def _pair(fq, fo, w, eu, a, k, c, h, hm):
+    """BGK/TRT collision of the pair ``(q, -q)``, ``eu = e_q . u`` (see collide_bgk_row).
+
+    Split into the parts even and odd in ``e_q`` (``a = omega base``, ``k = 9/2 omega rho``,
+    ``c = 3 omega_m rho``, ``h = omega / 2``, ``hm = omega_m / 2``)::
+
+        even: omega (feq+ - (fq + fo)/2) = w (a + k eu^2) - h (fq + fo)
+        odd:  omega_m (feq- - (fq - fo)/2) = w c eu - hm (fq - fo)
+    """
+    sym = w * (a + k * eu * eu) - h * (fq + fo)
+    anti = w * c * eu - hm * (fq - fo)
+    return fq + sym + anti, fo + sym - anti
 
 
 @njit(inline="always", **OPT)
 def _bgk15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12, f13, f14, omega, omega_m):
-    """BGK/TRT collision of one cell; returns the 15 populations, rho, u and u.u."""
+    """BGK/TRT collision of one cell (Eq. 13); returns the 15 populations, rho, u and u.u.
+
+    Computes in the type of the populations (float32 or float64), as do all cell functions.
+    """
     drho, rho, ux, uy, uz, u2 = _moments15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11,
                                            f12, f13, f14)
-    base = drho - 1.5 * rho * u2
-    g0 = f0 + omega * (W0 * base - f0)
-    g1, g2 = _pair(f1, f2, W1, ux, base, rho, omega, omega_m)
-    g3, g4 = _pair(f3, f4, W1, uy, base, rho, omega, omega_m)
-    g5, g6 = _pair(f5, f6, W1, uz, base, rho, omega, omega_m)
-    g7, g14 = _pair(f7, f14, W7, ux + uy + uz, base, rho, omega, omega_m)
-    g8, g13 = _pair(f8, f13, W7, ux + uy - uz, base, rho, omega, omega_m)
-    g9, g12 = _pair(f9, f12, W7, ux - uy + uz, base, rho, omega, omega_m)
-    g10, g11 = _pair(f10, f11, W7, ux - uy - uz, base, rho, omega, omega_m)
+    w0, w1, w7 = typed(W0, f0), typed(W1, f0), typed(W7, f0)
+    h = typed(0.5, f0)
+    base = drho - typed(1.5, f0) * rho * u2
+    a = omega * base
+    k = typed(4.5, f0) * omega * rho
+    c = typed(3.0, f0) * omega_m * rho
+    hp, hm = h * omega, h * omega_m
+    g0 = f0 + (w0 * a - omega * f0)
+    g1, g2 = _pair(f1, f2, w1, ux, a, k, c, hp, hm)
+    g3, g4 = _pair(f3, f4, w1, uy, a, k, c, hp, hm)
+    g5, g6 = _pair(f5, f6, w1, uz, a, k, c, hp, hm)
+    g7, g14 = _pair(f7, f14, w7, ux + uy + uz, a, k, c, hp, hm)
+    g8, g13 = _pair(f8, f13, w7, ux + uy - uz, a, k, c, hp, hm)
+    g9, g12 = _pair(f9, f12, w7, ux - uy + uz, a, k, c, hp, hm)
+    g10, g11 = _pair(f10, f11, w7, ux - uy - uz, a, k, c, hp, hm)
     return (g0, g1, g2, g3, g4, g5, g6, g7, g8, g9, g10, g11, g12, g13, g14,
             rho, ux, uy, uz, u2)
 
 
 @njit(inline="always", **OPT)
-def _psm_pair(fq, fo, w, eu, e1, e2, base, bases, rho, oe, om, bt, b1, b2):
+def _psm_pair(fq, fo, w, eu, e1, e2, cb, k, r3, ke, ko, b1, b2, h, hm):
     """PSM collision of the pair ``(q, -q)`` (see collide_psm_row); ``e_s = e_q . U_s``.
 
-    ``oe = (1 - B) omega``, ``om = (1 - B) omega_m``, ``bases = B drho - 3/2 rho sum_s B_s U_s^2``.
+    The fluid part, ``(1 - B)`` times the BGK/TRT pair of :func:`_pair`, plus
+    ``sum_s B_s Omega^S`` (Eq. 20), regrouped into the parts even and odd in ``e_q``::
+
+        even: w (cb + k (ke eu^2 + b1 e1^2 + b2 e2^2)) - h (fq + fo)
+        odd:  w r3 (ko eu + b1 e1 + b2 e2) - hm (fq - fo)
+
+    with ``oe = (1 - B) omega``, ``om = (1 - B) omega_m``, ``cb = (oe - B) base + bases``,
+    ``k = 9/2 rho``, ``r3 = 3 rho``, ``ke = oe - B``, ``ko = om + B``, ``h = oe / 2``,
+    ``hm = om / 2 + B`` (``base``, ``bases``: see :func:`_psm15`).
     """
-    even = w * (base + 4.5 * rho * eu * eu)
-    odd = w * 3.0 * rho * eu
-    seven = w * (bases + 4.5 * rho * (b1 * e1 * e1 + b2 * e2 * e2))
-    sodd = w * 3.0 * rho * (b1 * e1 + b2 * e2)
-    dp = oe * (even - 0.5 * (fq + fo))
-    dm = om * (odd - 0.5 * (fq - fo))
-    gq = fq + dp + dm + bt * (fo - fq) + seven + sodd - bt * (even - odd)
-    go = fo + dp - dm + bt * (fq - fo) + seven - sodd - bt * (even + odd)
-    return gq, go
+    sym = w * (cb + k * (ke * eu * eu + b1 * e1 * e1 + b2 * e2 * e2)) - h * (fq + fo)
+    anti = w * r3 * (ko * eu + b1 * e1 + b2 * e2) - hm * (fq - fo)
+    return fq + sym + anti, fo + sym - anti
 
 
 @njit(inline="always", **OPT)
 def _psm15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12, f13, f14, omega, omega_m,
            bt, b1, b2, v1x, v1y, v1z, v2x, v2y, v2z):
-    """Two-solid PSM collision of one cell (Eqs. 20-22); returns as :func:`_bgk15`."""
+    """Two-solid PSM collision of one cell (Eqs. 20-22); returns as :func:`_bgk15`.
+
+    ``base = drho - 3/2 rho u.u`` and ``bases = B drho - 3/2 rho sum_s B_s U_s.U_s`` are the
+    velocity-independent parts of the equilibria, ``w (base + 9/2 rho (e.u)^2 + 3 rho e.u)``.
+    """
     drho, rho, ux, uy, uz, u2 = _moments15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11,
                                            f12, f13, f14)
-    base = drho - 1.5 * rho * u2
-    bases = bt * drho - 1.5 * rho * (b1 * (v1x * v1x + v1y * v1y + v1z * v1z)
+    w0, w1, w7, c15 = typed(W0, f0), typed(W1, f0), typed(W7, f0), typed(1.5, f0)
+    h = typed(0.5, f0)
+    base = drho - c15 * rho * u2
+    bases = bt * drho - c15 * rho * (b1 * (v1x * v1x + v1y * v1y + v1z * v1z)
                                      + b2 * (v2x * v2x + v2y * v2y + v2z * v2z))
-    oe = (1.0 - bt) * omega
-    om = (1.0 - bt) * omega_m
+    oe = (typed(1.0, f0) - bt) * omega
+    om = (typed(1.0, f0) - bt) * omega_m
+    ke, ko = oe - bt, om + bt
+    cb = ke * base + bases
+    k, r3 = typed(4.5, f0) * rho, typed(3.0, f0) * rho
+    hp, hm = h * oe, h * om + bt
     # rest direction: f_-0 = f_0, so Omega^S_0 = f^eq_0(U_s) - f^eq_0(u)
-    g0 = f0 + oe * (W0 * base - f0) + W0 * bases - bt * W0 * base
-    g1, g2 = _psm_pair(f1, f2, W1, ux, v1x, v2x, base, bases, rho, oe, om, bt, b1, b2)
-    g3, g4 = _psm_pair(f3, f4, W1, uy, v1y, v2y, base, bases, rho, oe, om, bt, b1, b2)
-    g5, g6 = _psm_pair(f5, f6, W1, uz, v1z, v2z, base, bases, rho, oe, om, bt, b1, b2)
-    g7, g14 = _psm_pair(f7, f14, W7, ux + uy + uz, v1x + v1y + v1z, v2x + v2y + v2z,
-                        base, bases, rho, oe, om, bt, b1, b2)
-    g8, g13 = _psm_pair(f8, f13, W7, ux + uy - uz, v1x + v1y - v1z, v2x + v2y - v2z,
-                        base, bases, rho, oe, om, bt, b1, b2)
-    g9, g12 = _psm_pair(f9, f12, W7, ux - uy + uz, v1x - v1y + v1z, v2x - v2y + v2z,
-                        base, bases, rho, oe, om, bt, b1, b2)
-    g10, g11 = _psm_pair(f10, f11, W7, ux - uy - uz, v1x - v1y - v1z, v2x - v2y - v2z,
-                         base, bases, rho, oe, om, bt, b1, b2)
+    g0 = f0 + (w0 * cb - oe * f0)
+    g1, g2 = _psm_pair(f1, f2, w1, ux, v1x, v2x, cb, k, r3, ke, ko, b1, b2, hp, hm)
+    g3, g4 = _psm_pair(f3, f4, w1, uy, v1y, v2y, cb, k, r3, ke, ko, b1, b2, hp, hm)
+    g5, g6 = _psm_pair(f5, f6, w1, uz, v1z, v2z, cb, k, r3, ke, ko, b1, b2, hp, hm)
+    g7, g14 = _psm_pair(f7, f14, w7, ux + uy + uz, v1x + v1y + v1z, v2x + v2y + v2z,
+                        cb, k, r3, ke, ko, b1, b2, hp, hm)
+    g8, g13 = _psm_pair(f8, f13, w7, ux + uy - uz, v1x + v1y - v1z, v2x + v2y - v2z,
+                        cb, k, r3, ke, ko, b1, b2, hp, hm)
+    g9, g12 = _psm_pair(f9, f12, w7, ux - uy + uz, v1x - v1y + v1z, v2x - v2y + v2z,
+                        cb, k, r3, ke, ko, b1, b2, hp, hm)
+    g10, g11 = _psm_pair(f10, f11, w7, ux - uy - uz, v1x - v1y - v1z, v2x - v2y - v2z,
+                         cb, k, r3, ke, ko, b1, b2, hp, hm)
     return (g0, g1, g2, g3, g4, g5, g6, g7, g8, g9, g10, g11, g12, g13, g14,
             rho, ux, uy, uz, u2)
 
@@ -385,43 +415,40 @@ def _store_cell(ob, x, r):
     ob[uint64(R_U2 * S + x)] = r[19]
 
 
-@njit(**OPT)
+@njit(**ROW)
 def bgk_cells(ff, offs, x0, x1, ob, omega, omega_m):
     """BGK/TRT of local cells ``x0 <= x < x1`` of a row block; pulled ``f_q = ff[offs[q] + x]``.
 
     ``ff`` is the flattened population array, ``offs`` (15,) int64 the per-direction offsets,
-    ``ob`` the flat (NROW * S) float64 row buffer; writes rows 0..14 and R_RHO..R_U2.
+    ``ob`` the flat (NROW * S) row buffer of the same type as ``ff``; writes rows 0..14 and
+    R_RHO..R_U2. The arithmetic is in that type.
     """
     o0, o1, o2, o3, o4 = offs[0], offs[1], offs[2], offs[3], offs[4]
     o5, o6, o7, o8, o9 = offs[5], offs[6], offs[7], offs[8], offs[9]
     o10, o11, o12, o13, o14 = offs[10], offs[11], offs[12], offs[13], offs[14]
+    om, omm = typed(omega, ff), typed(omega_m, ff)
     for x in range(x0, x1):
-        r = _bgk15(np.float64(ff[uint64(o0 + x)]), np.float64(ff[uint64(o1 + x)]),
-                   np.float64(ff[uint64(o2 + x)]), np.float64(ff[uint64(o3 + x)]),
-                   np.float64(ff[uint64(o4 + x)]), np.float64(ff[uint64(o5 + x)]),
-                   np.float64(ff[uint64(o6 + x)]), np.float64(ff[uint64(o7 + x)]),
-                   np.float64(ff[uint64(o8 + x)]), np.float64(ff[uint64(o9 + x)]),
-                   np.float64(ff[uint64(o10 + x)]), np.float64(ff[uint64(o11 + x)]),
-                   np.float64(ff[uint64(o12 + x)]), np.float64(ff[uint64(o13 + x)]),
-                   np.float64(ff[uint64(o14 + x)]), omega, omega_m)
+        r = _bgk15(ff[uint64(o0 + x)], ff[uint64(o1 + x)], ff[uint64(o2 + x)],
+                   ff[uint64(o3 + x)], ff[uint64(o4 + x)], ff[uint64(o5 + x)],
+                   ff[uint64(o6 + x)], ff[uint64(o7 + x)], ff[uint64(o8 + x)],
+                   ff[uint64(o9 + x)], ff[uint64(o10 + x)], ff[uint64(o11 + x)],
+                   ff[uint64(o12 + x)], ff[uint64(o13 + x)], ff[uint64(o14 + x)], om, omm)
         _store_cell(ob, x, r)
 
 
-@njit(**OPT)
+@njit(**ROW)
 def psm_cells(ff, offs, x0, x1, ob, omega, omega_m):
     """As :func:`bgk_cells` with the PSM collision; reads the solid rows R_BT.. of ``ob``."""
     o0, o1, o2, o3, o4 = offs[0], offs[1], offs[2], offs[3], offs[4]
     o5, o6, o7, o8, o9 = offs[5], offs[6], offs[7], offs[8], offs[9]
     o10, o11, o12, o13, o14 = offs[10], offs[11], offs[12], offs[13], offs[14]
+    om, omm = typed(omega, ff), typed(omega_m, ff)
     for x in range(x0, x1):
-        r = _psm15(np.float64(ff[uint64(o0 + x)]), np.float64(ff[uint64(o1 + x)]),
-                   np.float64(ff[uint64(o2 + x)]), np.float64(ff[uint64(o3 + x)]),
-                   np.float64(ff[uint64(o4 + x)]), np.float64(ff[uint64(o5 + x)]),
-                   np.float64(ff[uint64(o6 + x)]), np.float64(ff[uint64(o7 + x)]),
-                   np.float64(ff[uint64(o8 + x)]), np.float64(ff[uint64(o9 + x)]),
-                   np.float64(ff[uint64(o10 + x)]), np.float64(ff[uint64(o11 + x)]),
-                   np.float64(ff[uint64(o12 + x)]), np.float64(ff[uint64(o13 + x)]),
-                   np.float64(ff[uint64(o14 + x)]), omega, omega_m,
+        r = _psm15(ff[uint64(o0 + x)], ff[uint64(o1 + x)], ff[uint64(o2 + x)],
+                   ff[uint64(o3 + x)], ff[uint64(o4 + x)], ff[uint64(o5 + x)],
+                   ff[uint64(o6 + x)], ff[uint64(o7 + x)], ff[uint64(o8 + x)],
+                   ff[uint64(o9 + x)], ff[uint64(o10 + x)], ff[uint64(o11 + x)],
+                   ff[uint64(o12 + x)], ff[uint64(o13 + x)], ff[uint64(o14 + x)], om, omm,
                    ob[uint64(R_BT * S + x)], ob[uint64(R_B1 * S + x)], ob[uint64(R_B2 * S + x)],
                    ob[uint64(R_V1 * S + x)], ob[uint64((R_V1 + 1) * S + x)],
                    ob[uint64((R_V1 + 2) * S + x)], ob[uint64(R_V2 * S + x)],
@@ -429,7 +456,7 @@ def psm_cells(ff, offs, x0, x1, ob, omega, omega_m):
         _store_cell(ob, x, r)
 
 
-@njit(**OPT)
+@njit(**ROW)
 def row_offsets(z, y, nz, ny, nx, wrap, base):
     """Per direction: ``wrap[q]`` flat index of the pulled source row ``(q, z-ez, y-ey, 0)``
     (periodic) and ``base[q]`` of the destination row ``(q, z, y, 0)``."""
@@ -450,7 +477,7 @@ def row_offsets(z, y, nz, ny, nx, wrap, base):
         base[q] = q * vol + z * plane + y * nx
 
 
-@njit(**OPT)
+@njit(**ROW)
 def collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, psm):
     """Collide the cells ``xb <= x < xb + n`` (n <= S) of a row into ``ob`` (local index x - xb).
 
@@ -476,47 +503,86 @@ def collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, psm):
                 bgk_cells(ff, offs, loc, loc + 1, ob, omega, omega_m)
 
 
-@njit(**OPT)
-def store_block(ob, gg, base, xb, n):
-    """``g[q, z, y, xb + x] = ob[q * S + x]``: one plain copy loop per direction."""
+@njit(**ROW)
+def store_block(ob, gg, base, xb, n, stream, off, pend, pnext):
+    """``g[q, z, y, xb + x] = ob[q * S + x]``, one direction at a time.
+
+    Without ``stream``: plain copy loops. With ``stream``: non-temporal stores of whole lines
+    only (:mod:`lbm.kernels.stores`; mixing ordinary stores into streamed lines halves the
+    store bandwidth, measured with 15 streams). A row rarely starts or ends on a line
+    boundary, so the partial line at its end waits in ``pend`` (``pnext[q]``: the index
+    after it) until the next call completes it: consecutive calls of one thread must write
+    consecutive cells of each direction, as the rows of a range of z planes are, and the
+    thread ends with :func:`lbm.kernels.stores.flush_rows`. Only the head of the thread's
+    first row, whose line is shared with another thread's cells, takes ordinary stores.
+    ``off`` is the position of ``gg[0]`` in its line (:func:`lbm.kernels.stores.line_offset`).
+    This function calls no helper that takes an array: numba's reference counting of such
+    calls is atomic, and an atomic instruction waits for the pending non-temporal stores.
+    """
+    line = LINE_BYTES // gg.itemsize
     for q in range(Q):
-        b = base[q] + xb
-        o = q * S
-        for x in range(n):
-            gg[uint64(b + x)] = ob[uint64(o + x)]
+        d0 = base[q] + xb
+        s0 = q * S
+        if not stream:
+            for x in range(n):
+                gg[uint64(d0 + x)] = ob[uint64(s0 + x)]
+            continue
+        pos = (off + d0) % line
+        x = 0
+        if pos != 0:
+            x = min(line - pos, n)
+            if pnext[q] == d0:
+                for i in range(x):
+                    pend[uint64(q * line + pos + i)] = ob[uint64(s0 + i)]
+                if pos + x < line:
+                    pnext[q] = d0 + x
+                    continue
+                stream_line(gg, uint64(d0 + x - line), pend, uint64(q * line))
+                pnext[q] = -1
+            else:
+                for i in range(x):
+                    gg[uint64(d0 + i)] = ob[uint64(s0 + i)]
+        while x + line <= n:
+            stream_line(gg, uint64(d0 + x), ob, uint64(s0 + x))
+            x += line
+        for i in range(n - x):
+            pend[uint64(q * line + i)] = ob[uint64(s0 + x + i)]
+        if x < n:
+            pnext[q] = d0 + n
 
 
 @njit(inline="always", **OPT)
 def _order_key(bits):
-    """Map the bits of a float64 to an int64 with the same order (negative values reversed)."""
+    """Map the bits of a float64 to an int64 with the same order (negative values reversed);
+    the map is its own inverse."""
     return bits ^ ((bits >> 63) & 0x7FFFFFFFFFFFFFFF)
 
 
-@njit(**OPT)
+@njit(**ROW)
 def stats_block(ob, n, st):
     """Fold ``min rho``, ``max u.u`` and the NaN-propagating ``sum (rho - 1 + u.u)`` into ``st``.
 
-    The min/max are integer reductions on order-preserving keys of the float bits (float
+    The min/max are integer reductions on order-preserving keys of the float64 bits (float
     min/max reductions do not vectorise without ``nnan``); a NaN or inf anywhere makes the
     sum non-finite, which is what the instability check tests first.
     """
-    obi = ob.view(np.int64)
-    sti = st.view(np.int64)
-    kmin = _order_key(sti[0])
-    kmax = _order_key(sti[1])
+    kmin = _order_key(float_bits(st[0]))
+    kmax = _order_key(float_bits(st[1]))
     s = 0.0
     for x in range(n):
-        kr = _order_key(obi[uint64(R_RHO * S + x)])
-        ku = _order_key(obi[uint64(R_U2 * S + x)])
+        r = np.float64(ob[uint64(R_RHO * S + x)])
+        u2 = np.float64(ob[uint64(R_U2 * S + x)])
+        kr = _order_key(float_bits(r))
+        ku = _order_key(float_bits(u2))
         kmin = kr if kr < kmin else kmin
         kmax = ku if ku > kmax else kmax
-        s += (ob[uint64(R_RHO * S + x)] - 1.0) + ob[uint64(R_U2 * S + x)]
-    sti[0] = _order_key(kmin)
-    sti[1] = _order_key(kmax)
+        s += (r - 1.0) + u2
+    st[0] = bits_float(_order_key(kmin))
+    st[1] = bits_float(_order_key(kmax))
     st[2] += s
 
 
-@njit(**OPT)
+@njit(**ROW)
 def block_has_solid(epsf, e0, vol, n):
     """Whether any cell ``epsf[e0 + x]`` or ``epsf[vol + e0 + x]``, ``0 <= x < n``, is covered."""
     s = np.float32(0.0)
@@ -525,45 +591,68 @@ def block_has_solid(epsf, e0, vol, n):
     return s > 0.0
 
 
-@njit(**OPT)
+@njit(inline="always", **OPT)
+def _run_end(cov, c0, ids, i0, x, x1):
+    """End of the run of cells ``x <= x' < end <= x1`` that are all empty (``cov[c0 + x'] <= 0``)
+    or all covered by the same particle ``ids[i0 + x']``."""
+    covered = cov[uint64(c0 + x)] > 0.0
+    p = ids[uint64(i0 + x)]
+    end = x + 1
+    while end < x1:
+        c = cov[uint64(c0 + end)] > 0.0
+        if c != covered or (covered and ids[uint64(i0 + end)] != p):
+            break
+        end += 1
+    return end
+
+
+@njit(**ROW)
 def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, period, iperiod,
                 ob):
     """PSM weights and solid velocities of cells ``xb + x`` (``0 <= x < n``) into ``ob``.
 
     Same quantities as :func:`solid_row`; an empty slot (``eps = 0``) gets weight and velocity
     0. ``iperiod`` is ``1/period`` (0 where not periodic). The weights take one vectorised
-    loop; the velocities one loop per slot that reloads the particle data only when the
-    particle changes along the row.
+    loop, ``B_s = eps_s tm / (1 - eps_1 - eps_2 + tm)`` (Eq. 22 times ``eps_s / (eps_1 +
+    eps_2)``). The velocities ``U_s = v + omega x r`` (``r`` from the particle centre) one
+    branch-free loop per run of cells of one particle (or of empty cells, ``U_s = 0``), along
+    which ``U_x`` is constant and ``U_y``, ``U_z`` depend on ``r_x`` only. Computed in the type of
+    ``ob`` (the particle data per run in float64).
     """
+    one, t = typed(1.0, ob), typed(tm, ob)
+    px, ipx = typed(period[0], ob), typed(iperiod[0], ob)
     for x in range(n):
-        e1 = np.float64(epsf[uint64(e0 + x)])
-        e2 = np.float64(epsf[uint64(vol + e0 + x)])
-        et = e1 + e2
-        bt = et * tm / ((1.0 - et) + tm)
-        sc = bt / max(et, 1e-30)
-        ob[uint64(R_BT * S + x)] = bt
+        e1 = typed(epsf[uint64(e0 + x)], ob)
+        e2 = typed(epsf[uint64(vol + e0 + x)], ob)
+        sc = t / ((one - (e1 + e2)) + t)
+        ob[uint64(R_BT * S + x)] = (e1 + e2) * sc
         ob[uint64(R_B1 * S + x)] = e1 * sc
         ob[uint64(R_B2 * S + x)] = e2 * sc
     for s in range(2):
         rv = R_V1 if s == 0 else R_V2
-        p = -1
-        cx = cy = cz = vx = vy = vz = ox = oy = oz = 0.0
-        for x in range(n):
-            ux = uy = uz = 0.0
-            if epsf[uint64(s * vol + e0 + x)] > 0.0:
-                q = idsf[uint64(s * vol + e0 + x)]
-                if q != p:
-                    p = q
-                    cx, cy, cz = centres[p, 0], centres[p, 1], centres[p, 2]
-                    vx, vy, vz = vels[p, 0], vels[p, 1], vels[p, 2]
-                    ox, oy, oz = omegas[p, 0], omegas[p, 1], omegas[p, 2]
-                rx, ry, rz = _min_image(xb + x - cx, y - cy, z - cz, period, iperiod)
-                ux = vx + oy * rz - oz * ry
-                uy = vy + oz * rx - ox * rz
-                uz = vz + ox * ry - oy * rx
-            ob[uint64(rv * S + x)] = ux
-            ob[uint64((rv + 1) * S + x)] = uy
-            ob[uint64((rv + 2) * S + x)] = uz
+        i0 = s * vol + e0
+        x = 0
+        while x < n:
+            end = _run_end(epsf, i0, idsf, i0, x, n)
+            cx = ux = uy = uz = ky = kz = 0.0  # U = (ux, uy + ky r_x, uz + kz r_x)
+            if epsf[uint64(i0 + x)] > 0.0:
+                p = idsf[uint64(i0 + x)]
+                cx = centres[p, 0]
+                _, ry, rz = _min_image(0.0, y - centres[p, 1], z - centres[p, 2], period, iperiod)
+                ox, oy, oz = omegas[p, 0], omegas[p, 1], omegas[p, 2]
+                ux = vels[p, 0] + oy * rz - oz * ry
+                uy = vels[p, 1] - ox * rz
+                uz = vels[p, 2] + ox * ry
+                ky, kz = oz, -oy
+            ux, uy, uz, ky, kz = (typed(ux, ob), typed(uy, ob), typed(uz, ob), typed(ky, ob),
+                                  typed(kz, ob))
+            for i in range(x, end):
+                rx = typed(xb + i - cx, ob)
+                rx -= px * np.rint(rx * ipx)
+                ob[uint64(rv * S + i)] = ux
+                ob[uint64((rv + 1) * S + i)] = uy + ky * rx
+                ob[uint64((rv + 2) * S + i)] = uz + kz * rx
+            x = end
 
 
 @njit(inline="always", **OPT)
@@ -573,43 +662,43 @@ def _min_image(rx, ry, rz, period, iperiod):
             rz - period[2] * np.rint(rz * iperiod[2]))
 
 
-@njit(**OPT)
+@njit(**ROW)
 def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, period, iperiod, acc, chunk):
     """Eqs. (23)-(24) of local cells ``x0 <= x < x1`` into ``acc[chunk]`` (as :func:`solid_row`).
 
-    Reads the pre-collision moments, the slot weights and the solid velocities of ``ob``.
-    Consecutive cells of the same particle are summed in registers first (one ``acc`` update
-    per run of cells).
+    Reads the pre-collision moments, the slot weights and the solid velocities of ``ob``. The
+    cells of one run of a particle are summed in one vectorised reduction in the type of
+    ``ob``, then added to ``acc`` (float64) once.
     """
+    px, ipx = typed(period[0], ob), typed(iperiod[0], ob)
     for s in range(2):
         rb = R_B1 if s == 0 else R_B2
         rv = R_V1 if s == 0 else R_V2
-        p = -1
-        cx = cy = cz = 0.0
-        sx = sy = sz = tx = ty = tz = 0.0
-        for x in range(x0, x1):
-            b = ob[uint64(rb * S + x)]
-            if b > 0.0:
-                q = idsf[uint64(s * vol + e0 + x)]
-                if q != p:
-                    if p >= 0:
-                        _add6(acc, chunk, p, sx, sy, sz, tx, ty, tz)
-                    p = q
-                    sx = sy = sz = tx = ty = tz = 0.0
-                    cx, cy, cz = centres[p, 0], centres[p, 1], centres[p, 2]
-                rx, ry, rz = _min_image(xb + x - cx, y - cy, z - cz, period, iperiod)
-                br = b * ob[uint64(R_RHO * S + x)]
-                fx = br * (ob[uint64(R_UX * S + x)] - ob[uint64(rv * S + x)])
-                fy = br * (ob[uint64(R_UY * S + x)] - ob[uint64((rv + 1) * S + x)])
-                fz = br * (ob[uint64(R_UZ * S + x)] - ob[uint64((rv + 2) * S + x)])
-                sx += fx
-                sy += fy
-                sz += fz
-                tx += ry * fz - rz * fy
-                ty += rz * fx - rx * fz
-                tz += rx * fy - ry * fx
-        if p >= 0:
-            _add6(acc, chunk, p, sx, sy, sz, tx, ty, tz)
+        i0 = s * vol + e0
+        x = x0
+        while x < x1:
+            end = _run_end(ob, rb * S, idsf, i0, x, x1)
+            if ob[uint64(rb * S + x)] > 0.0:
+                p = idsf[uint64(i0 + x)]
+                cx = centres[p, 0]
+                _, ry, rz = _min_image(0.0, y - centres[p, 1], z - centres[p, 2], period, iperiod)
+                ry, rz = typed(ry, ob), typed(rz, ob)
+                sx = sy = sz = tx = ty = tz = typed(0.0, ob)
+                for i in range(x, end):
+                    rx = typed(xb + i - cx, ob)
+                    rx -= px * np.rint(rx * ipx)
+                    br = ob[uint64(rb * S + i)] * ob[uint64(R_RHO * S + i)]
+                    fx = br * (ob[uint64(R_UX * S + i)] - ob[uint64(rv * S + i)])
+                    fy = br * (ob[uint64(R_UY * S + i)] - ob[uint64((rv + 1) * S + i)])
+                    fz = br * (ob[uint64(R_UZ * S + i)] - ob[uint64((rv + 2) * S + i)])
+                    sx += fx
+                    sy += fy
+                    sz += fz
+                    tx += ry * fz - rz * fy
+                    ty += rz * fx - rx * fz
+                    tz += rx * fy - ry * fx
+                _add6(acc, chunk, p, sx, sy, sz, tx, ty, tz)
+            x = end
 
 
 @njit(inline="always", **OPT)

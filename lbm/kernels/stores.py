@@ -1,0 +1,46 @@
+"""Non-temporal ("streaming") stores of whole 64-byte cache lines, for the bulk kernels.
+
+A two-grid kernel that writes ``g`` with ordinary stores makes the memory system read every
+line of ``g`` before it is overwritten (write-allocate): 360 B of traffic per fp64 D3Q15 update
+instead of 240 B. A non-temporal store writes a full line without reading it
+(:func:`lbm.kernels.intrinsics.stream_line`). Non-temporal stores are weakly ordered: a thread
+issues a fence after its last one, before the results are read by another thread.
+
+They only pay when the grid does not stay in the last-level cache (a non-temporal store evicts
+the line): the kernels use them when ``g`` has at least :data:`STREAM_MIN_BYTES`.
+"""
+
+from numba import njit, uint64
+
+from lbm.kernels import ROW
+from lbm.kernels.intrinsics import LINE_BYTES, fence
+
+#: smallest population grid (bytes) written with streaming stores; twice the 32 MiB L3 of the
+#: reference machine: below that, ``f`` and ``g`` may both stay in the cache
+STREAM_MIN_BYTES = 1 << 26
+
+
+@njit(**ROW)
+def line_offset(a):
+    """Position of ``a[0]`` inside its 64-byte line, in elements."""
+    return (a.ctypes.data % LINE_BYTES) // a.itemsize
+
+
+@njit(**ROW)
+def flush_rows(dst, off, pend, pnext):
+    """Write the pending partial lines left by :func:`lbm.kernels.rows.store_block` with
+    ordinary stores, then a :func:`lbm.kernels.intrinsics.fence`: once per thread, after its
+    last row.
+
+    ``pend[q * L : (q + 1) * L]`` holds the start of the line of direction ``q`` that ends
+    before ``dst[pnext[q]]`` (``pnext[q] = -1``: nothing pending); ``off`` is
+    :func:`line_offset` of ``dst``, ``L`` = 64 B / item.
+    """
+    line = LINE_BYTES // dst.itemsize
+    for q in range(pnext.shape[0]):
+        if pnext[q] >= 0:
+            k = (off + pnext[q]) % line
+            for i in range(k):
+                dst[uint64(pnext[q] - k + i)] = pend[uint64(q * line + i)]
+            pnext[q] = -1
+    fence()
