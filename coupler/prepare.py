@@ -7,8 +7,7 @@ Stages, in one LIGGGHTS run:
    compaction: the four platens move in at half the speed cap until the discs cover
    ``COMPACTION_SOLID_FRACTION`` of the area (below jamming), or, as a safeguard, the
    platens carry sigma_c (:func:`compact`).  The servo then only closes the last few
-   percent: when it drove the whole compaction of 9409 spheres, its integral term wound up
-   over the long approach (50 Pa target, 100 Pa reached and rising after 2.3e5 steps).
+   percent (driving the whole compaction of 9409 spheres by the servo took 6e5 steps).
 2. Consolidation with the friction lowered to ``[specimen] consolidation_friction``
    (rolling friction off too when it is 0): standard practice for a dense specimen; 0 gives
    the densest packing and a small friction tunes the porosity (``examples/paper.toml``:
