@@ -19,8 +19,7 @@ Control modes of a platen (velocities are *inward*, positive = compressing):
               time of mean spheres); span cancels: speed = gain dN d / (K^n length t_c).
               An integral term, dN -> dN + int(dN dt) / T_i with T_i = 2 T / gain (damping
               ratio ~0.7 for the first-order loop), removes the lag a moving target or a
-              dilating specimen would otherwise leave (~20 % of sigma_c in drained shear);
-              the integral term is capped at ``INTEGRAL_LIMIT`` of the target force.
+              dilating specimen would otherwise leave (~20 % of sigma_c in drained shear).
               With ``follow_area`` (the side platens of the undrained test) the speed that
               keeps the area constant at the current axial rate is added as feed-forward,
               -W (V_top + V_bottom) / (2 H): a nearly incompressible pore fluid makes the
@@ -53,10 +52,6 @@ NAMES = ("left", "right", "bottom", "top")
 _AXIS = {"left": 0, "right": 0, "bottom": 1, "top": 1}
 _INWARD = {"left": 1.0, "right": -1.0, "bottom": 1.0, "top": -1.0}
 MODES = ("velocity", "stress", "area")
-INTEGRAL_LIMIT = 0.25
-"""Largest integral term of the servo as a fraction of the target force: enough for the lag
-of drained shear (~20 %), small enough that a long approach cannot wind it up (unlimited,
-9409 spheres consolidating to 50 Pa overshot to 76 Pa and were still rising after 3e5 steps)."""
 WALL_CONTACTS = "platen_contacts"
 """ID of the ``compute wall/gran/local id force`` of the platens."""
 
@@ -231,12 +226,9 @@ class Platens:
         span = self.width if p.axis == 0 else self.height
         integral_time = self.integral_time or (
             2.0 * (span / self.mean_diameter) * self.contact_time / self.gain)
-        # anti-windup: no integration while saturated, and the integral term held within
-        # INTEGRAL_LIMIT of the target force
-        limit = INTEGRAL_LIMIT * abs(p.target_stress * length * self.thickness) * integral_time
-        integral = float(np.clip(p.integral + error * interval, -limit, limit))
+        integral = p.integral + error * interval
         speed = per_force * (error + integral / integral_time)
-        if abs(speed) < self.max_speed:
+        if abs(speed) < self.max_speed:  # no integration while saturated (anti-windup)
             p.integral = integral
         return float(np.clip(speed, -self.max_speed, self.max_speed))
 

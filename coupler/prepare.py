@@ -5,9 +5,12 @@ Stages, in one LIGGGHTS run:
 
 1. Loose, overlap-free grid placement (:func:`coupler.specimen.loose_packing`), then
    compaction: the four platens move in at half the speed cap until the discs cover
-   ``COMPACTION_SOLID_FRACTION`` of the area (below jamming), or, as a safeguard, the
-   platens carry sigma_c (:func:`compact`).  The servo then only closes the last few
-   percent (driving the whole compaction of 9409 spheres by the servo took 6e5 steps).
+   1 - ``target_porosity`` - ``COMPACTION_MARGIN`` of the area, or the platens carry sigma_c
+   (jammed earlier) (:func:`compact`).  The servo then only closes the last percent: over a
+   longer approach its integral term winds up (9409 spheres, servo from disc fraction 0.75:
+   76 Pa for a 50 Pa target, still rising after 3e5 steps), and without the integral the
+   approach crawls (the global damping resists the moving packing and the servo reads that
+   resistance as stress: 14 Pa after 1e5 steps).
 2. Consolidation with the friction lowered to ``[specimen] consolidation_friction``
    (rolling friction off too when it is 0): standard practice for a dense specimen; 0 gives
    the densest packing and a small friction tunes the porosity (``examples/paper.toml``:
@@ -52,8 +55,8 @@ from coupler.stress import define_pair_contacts, measures, read_contacts
 MAX_IMPACT_OVERLAP = 1e-2
 """Platen speed cap as overlap/diameter of an impact: v_max = 1e-2 d omega_0 (matters only
 while the loose packing is compacted; near equilibrium the servo is slower)."""
-COMPACTION_SOLID_FRACTION = 0.75
-"""Disc area fraction at which the kinematic compaction hands over to the servo."""
+COMPACTION_MARGIN = 0.03
+"""The kinematic compaction stops at a disc area fraction of 1 - target_porosity - this."""
 CHECK_INTERVALS = 25
 """Control intervals between two equilibrium checks."""
 SPECIMEN_H5 = "specimen.h5"
@@ -287,13 +290,14 @@ def equilibrate(run: DemRun, label: str) -> dict[str, float]:
 
 def compact(run: DemRun, radii: np.ndarray) -> None:
     """Stage 1: platens in at half the speed cap until the discs of ``radii`` cover
-    ``COMPACTION_SOLID_FRACTION`` of the area or the mean platen stress reaches sigma_c
-    (a specimen jammed early; the impacts of the sweep alone reach ~0.5 sigma_c); the
-    platens are stopped at the end."""
+    1 - target_porosity - ``COMPACTION_MARGIN`` of the area or the mean platen stress
+    reaches sigma_c (a specimen jammed early; the impacts of the sweep alone reach
+    ~0.5 sigma_c); the platens are stopped at the end."""
     platens, s = run.platens, run.config.specimen
     platens.set_velocity(NAMES, 0.5 * platens.max_speed)
     disc_area = float(np.sum(np.pi * radii**2))
-    while (disc_area / platens.area < COMPACTION_SOLID_FRACTION
+    fraction = 1.0 - s.target_porosity - COMPACTION_MARGIN
+    while (disc_area / platens.area < fraction
            and np.mean([platens.stress(n) for n in NAMES]) < s.confining_stress):
         platens.advance(run.config.biaxial.control_steps)
     platens.set_velocity(NAMES, 0.0)
