@@ -123,7 +123,8 @@ def run_biaxial(config: Config, mode: str) -> dict:
     with ResultFile(h5_path, "biaxial", config, mode=mode) as h5:
         h5.set_attrs(platen_velocity=velocity, timestep=config.timestep,
                      confining_stress=s.confining_stress, thickness=s.thickness,
-                     specimen_porosity=float(specimen_attrs["porosity"]))
+                     specimen_porosity=float(specimen_attrs["porosity"]),
+                         specimen_created=str(specimen_attrs["created"]))
         recorder = Recorder(run, h5, out / f"vtk_{mode}", b.axial_strain_final)
         first = recorder.sample()
         while recorder.strain()["axial"] < b.axial_strain_final:

@@ -1,7 +1,9 @@
 """DEM-CV against DEM-LBM on the same specimen (paper Figs. 5-10), one command.
 
-``run_comparison`` runs the DEM-CV reference (unless its result file exists) and the
-undrained DEM-LBM test at each compressibility, then draws side by side: the stress
+``run_comparison`` runs the DEM-CV reference and the undrained DEM-LBM test at each
+compressibility (a result file already there is reused only when it was sheared from the
+specimen now in the output directory: its ``specimen_created`` is the specimen file's
+``created``), then draws side by side: the stress
 paths with a marker every 0.5 % strain (Figs. 5a, 6), the stress ratio (Figs. 5b, 7),
 the pore pressure (Fig. 10), and, at the last snapshot, the particle velocity
 fluctuations (Fig. 8) and particle stresses (Fig. 9) with the computed shear bands.
@@ -28,6 +30,7 @@ from coupler.plots import (
     draw_stress_ratio,
     draw_velocity_field,
 )
+from coupler.prepare import SPECIMEN_H5
 from coupler.undrained import result_path, run_undrained_biaxial
 
 SMALL_STRAIN = 0.04
@@ -51,14 +54,15 @@ def run_comparison(config: Config, compressibilities=None) -> dict:
     """DEM-CV and DEM-LBM at each compressibility (default: ``[fluid]``'s), figures, summary."""
     start = time.perf_counter()
     betas = list(compressibilities or [fluid_units(config).beta])
+    specimen = str(read_result(config.run.path / SPECIMEN_H5).attrs["created"])
     cv_path = config.run.path / "biaxial_cv.h5"
-    if not cv_path.is_file():
+    if not sheared_from(cv_path, specimen):
         run_biaxial(config, "cv")
     cv = read_result(cv_path)
     coupled = {}
     for beta in betas:
         path = result_path(config, beta)
-        if not path.is_file():
+        if not sheared_from(path, specimen):
             run_undrained_biaxial(config, compressibility=beta)
         coupled[beta] = read_result(path)
     figures = draw_comparison(cv, coupled, config.run.path)
@@ -69,6 +73,13 @@ def run_comparison(config: Config, compressibilities=None) -> dict:
     print(format_comparison(rows), file=sys.stderr)
     return {"mode": "compare", "cv": str(cv_path), "results": rows,
             "figures": [str(f) for f in figures], "wall_clock_s": time.perf_counter() - start}
+
+
+def sheared_from(path: Path, specimen_created: str) -> bool:
+    """Whether the result file ``path`` exists and was sheared from that specimen."""
+    if not path.is_file():
+        return False
+    return str(read_result(path).attrs.get("specimen_created")) == specimen_created
 
 
 def draw_comparison(cv: Result, coupled: dict, out_dir: Path) -> list[Path]:

@@ -30,7 +30,8 @@ Layout (SI units; compression positive; 2D tensors are (.., 2, 2) with 0 = x, 1 
 
 A specimen file also holds, in ``/`` attrs: porosity, confining_stress (Pa),
 compressibility_drained (C_s, 1/Pa), thickness (m), timestep (s), restart (path of the
-LIGGGHTS restart file, relative to the HDF5 file) and the equilibrium measures.
+LIGGGHTS restart file, relative to the HDF5 file) and the equilibrium measures. A biaxial
+file holds the ``created`` of the specimen it sheared as ``specimen_created``.
 """
 
 from __future__ import annotations

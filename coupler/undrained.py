@@ -129,7 +129,8 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
             h5.set_attrs(platen_velocity=v_n, lbm_dt=run.plan.lbm_dt, dem_dt=run.plan.dem_dt,
                          tau=run.units.tau, beta=beta, confining_stress=sigma_c,
                          thickness=platens.thickness,
-                         specimen_porosity=float(specimen_attrs["porosity"]))
+                         specimen_porosity=float(specimen_attrs["porosity"]),
+                         specimen_created=str(specimen_attrs["created"]))
         recorder = Recorder(run.dem, h5, out.parent / f"vtk_coupled_{beta:.3g}" if writer
                             else None,
                             b.axial_strain_final)
