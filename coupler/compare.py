@@ -17,6 +17,7 @@ import sys
 import time
 from pathlib import Path
 
+import h5py
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -54,7 +55,7 @@ def run_comparison(config: Config, compressibilities=None) -> dict:
     """DEM-CV and DEM-LBM at each compressibility (default: ``[fluid]``'s), figures, summary."""
     start = time.perf_counter()
     betas = list(compressibilities or [fluid_units(config).beta])
-    specimen = str(read_result(config.run.path / SPECIMEN_H5).attrs["created"])
+    specimen = _root_attr(config.run.path / SPECIMEN_H5, "created")
     cv_path = config.run.path / "biaxial_cv.h5"
     if not sheared_from(cv_path, specimen):
         run_biaxial(config, "cv")
@@ -77,9 +78,13 @@ def run_comparison(config: Config, compressibilities=None) -> dict:
 
 def sheared_from(path: Path, specimen_created: str) -> bool:
     """Whether the result file ``path`` exists and was sheared from that specimen."""
-    if not path.is_file():
-        return False
-    return str(read_result(path).attrs.get("specimen_created")) == specimen_created
+    return path.is_file() and _root_attr(path, "specimen_created") == specimen_created
+
+
+def _root_attr(path: Path, name: str) -> str:
+    """One root attribute of an HDF5 file as a string ("" when absent), nothing else read."""
+    with h5py.File(path, "r") as h5:
+        return str(h5.attrs.get(name, ""))
 
 
 def draw_comparison(cv: Result, coupled: dict, out_dir: Path) -> list[Path]:

@@ -253,10 +253,11 @@ class Platens:
         interval = steps * self.lmp.timestep
         if control:
             held = control_interval or interval
+            feed_forward = self._area_feed_forward()
             for p in self.platens.values():
                 if p.mode == "stress":
                     p.speed = self._servo_speed(p, held) + (
-                        self._area_feed_forward() if p.follow_area else 0.0)
+                        feed_forward if p.follow_area else 0.0)
             side = self._area_speed(held)
             for p in self.platens.values():
                 if p.mode == "area":

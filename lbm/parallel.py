@@ -81,14 +81,12 @@ import time
 import numpy as np
 
 from lbm.diagnostics import LatticeInstability, check_stats
-from lbm.fields import add_body_force, moments, set_equilibrium
-from lbm.kernels.bgk import bgk_step
-from lbm.kernels.psm import psm_step
+from lbm.fields import moments, set_equilibrium
 from lbm.lattice import CS2, E, Q
 from lbm.platen_motion import PlatenMotion
 from lbm.solids import map_spheres
-from lbm.solver import _WALLS, FORCE_CHUNKS, MAGIC, particles_to_lu, threads_for
-from lbm.walls import move_rectangle, wall_step
+from lbm.solver import _WALLS, FORCE_CHUNKS, MAGIC, collide_stream, particles_to_lu, threads_for
+from lbm.walls import move_rectangle
 
 _PRECISIONS = {"fp64": np.float64, "fp32": np.float32}
 _HALF_DIAG = 0.5 * np.sqrt(3.0)
@@ -383,25 +381,13 @@ class ParallelFluid(PlatenMotion):
             self._step(n)
 
     def _step(self, n):
-        tau = self.units.tau
         ts = self.time_split
         for _ in range(n):
             self.exchange(self._f)
             t0 = time.perf_counter()
-            if self.n_particles:
-                psm_step(self._f, self._g, tau, self._omega_m, self._eps, self._ids,
-                         self._centres, self._vels, self._omegas, self._period,
-                         self._force_box(), self._acc, self._stats)
-            else:
-                bgk_step(self._f, self._g, 1.0 / tau, self._omega_m, self._stats)
-            if self.walls:
-                wall_step(self._f, self._g, self._rect - self._shift, "x" in self.walls,
-                          self._wall_velocity(), tau, self._omega_m, self._eps, self._ids,
-                          self._centres, self._vels, self._omegas, self._period, self._acc,
-                          self._wacc, self._window)
-            if self._body_force.any():
-                add_body_force(self._g, self._body_force)
-            self._f, self._g = self._g, self._f
+            collide_stream(self, self.n_particles > 0,
+                           self._force_box() if self.n_particles else None,
+                           self._rect - self._shift)
             t1 = time.perf_counter()
             ts["kernel"] += t1 - t0
             if self.n_particles or self.walls:

@@ -66,6 +66,28 @@ def particles_to_lu(units, origin, positions, velocities, omegas, radii):
             units.angular_velocity_to_lu(om), units.length_to_lu(rad))
 
 
+def collide_stream(lattice, solids: bool, force_box, rect) -> None:
+    """One step of :class:`FluidSolver` or :class:`lbm.parallel.ParallelFluid` on its local
+    arrays: the fused collide-and-stream (PSM with ``solids``, Eqs. 20-24, else BGK, Eq. 13),
+    the moving platens (rectangle ``rect`` in local cells), the body force, the swap of ``f``
+    and ``g``.  Particle forces are summed over ``force_box`` cells into ``lattice._acc``."""
+    tau = lattice.units.tau
+    if solids:
+        psm_step(lattice._f, lattice._g, tau, lattice._omega_m, lattice._eps, lattice._ids,
+                 lattice._centres, lattice._vels, lattice._omegas, lattice._period, force_box,
+                 lattice._acc, lattice._stats)
+    else:
+        bgk_step(lattice._f, lattice._g, 1.0 / tau, lattice._omega_m, lattice._stats)
+    if lattice.walls:
+        wall_step(lattice._f, lattice._g, rect, "x" in lattice.walls, lattice._wall_velocity(),
+                  tau, lattice._omega_m, lattice._eps, lattice._ids, lattice._centres,
+                  lattice._vels, lattice._omegas, lattice._period, lattice._acc, lattice._wacc,
+                  lattice._window)
+    if lattice._body_force.any():
+        add_body_force(lattice._g, lattice._body_force)
+    lattice._f, lattice._g = lattice._g, lattice._f
+
+
 class FluidSolver(PlatenMotion):
     """D3Q15 lattice-Boltzmann fluid with partially saturated spheres and platens.
 
@@ -185,29 +207,16 @@ class FluidSolver(PlatenMotion):
             self._step(n)
 
     def _step(self, n):
-        tau = self.units.tau
         nx, ny, _ = self.shape
         for _ in range(n):
             t0 = time.perf_counter()
             i0, i1, j0, j1 = self._rect
-            if len(self._centres):
-                if self.walls:
-                    fbox = np.array([i0 + 1 if "x" in self.walls else 0,
-                                     i1 if "x" in self.walls else nx, j0 + 1, j1])
-                else:
-                    fbox = np.array([0, nx, 0, ny])
-                psm_step(self._f, self._g, tau, self._omega_m, self._eps, self._ids, self._centres,
-                         self._vels, self._omegas, self._period, fbox, self._acc, self._stats)
-            else:
-                bgk_step(self._f, self._g, 1.0 / tau, self._omega_m, self._stats)
             if self.walls:
-                wall_step(self._f, self._g, self._rect, "x" in self.walls,
-                          self._wall_velocity(), tau, self._omega_m, self._eps, self._ids,
-                          self._centres, self._vels, self._omegas, self._period, self._acc,
-                          self._wacc, self._window)
-            if self._body_force.any():
-                add_body_force(self._g, self._body_force)
-            self._f, self._g = self._g, self._f
+                fbox = np.array([i0 + 1 if "x" in self.walls else 0,
+                                 i1 if "x" in self.walls else nx, j0 + 1, j1])
+            else:
+                fbox = np.array([0, nx, 0, ny])
+            collide_stream(self, len(self._centres) > 0, fbox, self._rect)
             t1 = time.perf_counter()
             self.time_split["kernel"] += t1 - t0
             self._particle_force = self._acc.sum(axis=0)

@@ -83,3 +83,23 @@ def kill_after_first_checkpoint(config, toml, ranks: int) -> None:
         time.sleep(0.02)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
+
+
+def check_kill_and_restart(base, tmp_path, ranks: int) -> None:
+    """The coupled run of the prepared specimen of ``base`` killed after its first checkpoint
+    and continued with ``--restart`` (same ``ranks``) ends after the same LBM steps within
+    1e-3 (relative) of the uninterrupted run in p', q and the pore pressure."""
+    import pytest
+
+    from tests.coupler.test_coupled_runs import _copy_specimen, coupled_config
+
+    whole = coupled_config(base, run={"output_dir": str(tmp_path / "whole")})
+    killed = coupled_config(base, run={"output_dir": str(tmp_path / "killed")})
+    for cfg in (whole, killed):
+        _copy_specimen(base, cfg)
+    reference = run_biaxial(whole, tmp_path / "whole.toml", ranks)
+    kill_after_first_checkpoint(killed, tmp_path / "killed.toml", ranks)
+    resumed = run_biaxial(killed, tmp_path / "resumed.toml", ranks, "--restart")
+    assert resumed["lbm_steps"] == reference["lbm_steps"]
+    for key in ("p_final", "q_final", "pore_pressure_final"):
+        assert resumed[key] == pytest.approx(reference[key], rel=1e-3, abs=1e-9), key

@@ -76,19 +76,9 @@ def test_killed_and_restarted_coupled_run_matches_the_uninterrupted_one(prepared
     controller restart bit for bit; LIGGGHTS restarts from its restart file with the
     platens re-created, so their contact history and the neighbour order are rebuilt: not
     bit-identical, this bound is what is claimed."""
-    from tests.coupler.coupled_cli import kill_after_first_checkpoint, run_biaxial
+    from tests.coupler.coupled_cli import check_kill_and_restart
 
-    base = prepared[0]
-    whole = coupled_config(base, run={"output_dir": str(tmp_path / "whole")})
-    killed = coupled_config(base, run={"output_dir": str(tmp_path / "killed")})
-    for cfg in (whole, killed):
-        _copy_specimen(base, cfg)
-    reference = run_biaxial(whole, tmp_path / "whole.toml", 1)
-    kill_after_first_checkpoint(killed, tmp_path / "killed.toml", 1)
-    resumed = run_biaxial(killed, tmp_path / "resumed.toml", 1, "--restart")
-    assert resumed["lbm_steps"] == reference["lbm_steps"]
-    for key in ("p_final", "q_final", "pore_pressure_final"):
-        assert resumed[key] == pytest.approx(reference[key], rel=1e-3, abs=1e-9), key
+    check_kill_and_restart(prepared[0], tmp_path, ranks=1)
 
 
 def _copy_specimen(base, config):

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.coupler.coupled_cli import MPIRUN, kill_after_first_checkpoint, run_biaxial, series
+from tests.coupler.coupled_cli import MPIRUN, check_kill_and_restart, run_biaxial, series
 from tests.coupler.test_coupled_runs import _copy_specimen, coupled_config
 
 pytestmark = [pytest.mark.slow, pytest.mark.mpi,
@@ -57,14 +57,4 @@ def test_two_rank_restart_matches_the_uninterrupted_two_rank_run(prepared, tmp_p
     final p' 2.1e-4, q 8.2e-5, pore pressure 3.0e-4 relative; larger than the serial
     restart's 1e-6 on p' and the pore pressure, not yet explained. Bound: 1e-3 relative,
     the serial restart test's."""
-    base = prepared[0]
-    whole = coupled_config(base, run={"output_dir": str(tmp_path / "whole")})
-    killed = coupled_config(base, run={"output_dir": str(tmp_path / "killed")})
-    for cfg in (whole, killed):
-        _copy_specimen(base, cfg)
-    reference = run_biaxial(whole, tmp_path / "whole.toml", 2)
-    kill_after_first_checkpoint(killed, tmp_path / "killed.toml", 2)
-    resumed = run_biaxial(killed, tmp_path / "resumed.toml", 2, "--restart")
-    assert resumed["lbm_steps"] == reference["lbm_steps"]
-    for key in ("p_final", "q_final", "pore_pressure_final"):
-        assert resumed[key] == pytest.approx(reference[key], rel=1e-3, abs=1e-9), key
+    check_kill_and_restart(prepared[0], tmp_path, ranks=2)
