@@ -31,17 +31,16 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
+from lbm.launch import ROOT, parallel_command
+
 DEFAULT_SHAPE = (512, 512, 12)     # 3.1 M cells, a thin slab like the paper's 825 x 825 x 13
 PAPER_SHAPE = (825, 825, 13)
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _parse_shape(text):
@@ -155,25 +154,13 @@ def _worker(args) -> int:
 
 # ---- driver -------------------------------------------------------------------------------------
 def _launch(ranks, args) -> dict:
-    mpirun = shutil.which("mpirun")
-    if mpirun is None:
-        raise SystemExit("benchmarks.scaling: mpirun not found on PATH (install Open MPI)")
-    cmd = [mpirun]
-    if hasattr(os, "geteuid") and os.geteuid() == 0:
-        cmd.append("--allow-run-as-root")
-    cmd += ["--oversubscribe", "--bind-to", "none", "-np", str(ranks), sys.executable, "-m",
-            "benchmarks.scaling", "--worker", "--shape", "x".join(map(str, args.shape)),
-            "--kind", args.kind, "--precision", args.precision, "--steps", str(args.steps),
-            "--repetitions", str(args.repetitions)]
+    worker = ["-m", "benchmarks.scaling", "--worker", "--shape", "x".join(map(str, args.shape)),
+              "--kind", args.kind, "--precision", args.precision, "--steps", str(args.steps),
+              "--repetitions", str(args.repetitions)]
     if args.dims:
-        cmd += ["--dims", args.dims]
-    threads = str(args.threads)
-    env = dict(os.environ, NUMBA_NUM_THREADS=threads, OMP_NUM_THREADS=threads,
-               OMPI_MCA_rmaps_base_oversubscribe="1",
-               # yield instead of busy-polling in Waitall/Allreduce: on a shared or
-               # oversubscribed node a spinning rank steals the core of a working one
-               OMPI_MCA_mpi_yield_when_idle=os.environ.get("OMPI_MCA_mpi_yield_when_idle", "1"),
-               PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+        worker += ["--dims", args.dims]
+    cmd, env = parallel_command(ranks, worker, threads=args.threads,
+                                mpi_options=("--bind-to", "none"))
     proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
     for line in proc.stdout.splitlines():
         if line.startswith("SCALING_JSON "):

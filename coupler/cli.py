@@ -146,9 +146,15 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 def _cmd_bench(args: argparse.Namespace) -> int:
     """``bench lbm``: one-process kernel benchmark; with ``--ranks`` (other than 1) the MPI
-    strong-scaling benchmark of :mod:`benchmarks.scaling` (it launches mpirun itself)."""
+    strong-scaling benchmark of :mod:`benchmarks.scaling` (it launches mpirun itself).
+    ``bench coupled``: strong scaling of the coupled run (:mod:`benchmarks.coupled_scaling`)."""
+    if args.target == "coupled":
+        from benchmarks.coupled_scaling import main as bench_coupled
+
+        return bench_coupled(args.rest)
     if args.target != "lbm":
-        print(f"demlbm bench: unknown target {args.target!r}; choose 'lbm'", file=sys.stderr)
+        print(f"demlbm bench: unknown target {args.target!r}; choose 'lbm' or 'coupled'",
+              file=sys.stderr)
         return 2
     ranks_parser = argparse.ArgumentParser(add_help=False)
     ranks_parser.add_argument("--ranks", default="1")
@@ -228,7 +234,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_demo)
 
     p = sub.add_parser("bench", help="performance benchmarks (JSON)")
-    p.add_argument("target", help="'lbm'")
+    p.add_argument("target", help="'lbm' (lattice kernels; --ranks: MPI strong scaling) or "
+                   "'coupled' (the coupled run on --ranks)")
     p.add_argument("rest", nargs=argparse.REMAINDER, help="options of the benchmark")
     p.set_defaults(func=_cmd_bench)
     return parser

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import json
 import math
 import types
 import typing
@@ -109,7 +110,7 @@ class SpecimenConfig:
     consolidation_friction: float = 0.0
     """Inter-particle friction during consolidation (0 gives the densest packing)."""
     force_ratio_tolerance: float = 1e-3
-    """Equilibrium: max unbalanced force / mean contact force below this."""
+    """Equilibrium: mean unbalanced particle force / mean contact force below this."""
     kinetic_ratio_tolerance: float = 1e-4
     """Equilibrium: kinetic energy / elastic contact energy below this."""
     stress_tolerance: float = 0.01
@@ -488,3 +489,19 @@ def load_config(path: str | Path) -> Config:
         except tomllib.TOMLDecodeError as err:
             raise ConfigError(f"{path}: not valid TOML ({err})") from err
     return config_from_dict(data, source=str(path))
+
+
+def write_config(config: Config, path: str | Path) -> Path:
+    """Write ``config`` as a TOML file that :func:`load_config` reads back to the same values
+    (JSON spells the strings, numbers, booleans and lists of these tables as TOML does).
+    Used to run a modified config through the command line (tests, benchmarks)."""
+    lines = []
+    for name, table in dataclasses.asdict(config).items():
+        if not isinstance(table, dict):
+            continue
+        lines.append(f"[{name}]")
+        lines += [f"{key} = {json.dumps(value)}" for key, value in table.items()
+                  if value is not None]
+    path = Path(path)
+    path.write_text("\n".join(lines) + "\n")
+    return path

@@ -25,7 +25,8 @@ Stages, in one LIGGGHTS run:
    B-value test).  This state is not kept.
 
 Equilibrium criterion (all at once, checked every ``CHECK_INTERVALS`` control intervals):
-max |net particle force| / mean contact force < ``force_ratio_tolerance``, kinetic /
+mean |net particle force| / mean contact force < ``force_ratio_tolerance`` (the max over
+particles is reported as ``max_unbalanced_force_ratio``), kinetic /
 elastic energy < ``kinetic_ratio_tolerance``, every platen stress within
 ``stress_tolerance`` of its target.
 """
@@ -272,6 +273,7 @@ def equilibrate(run: DemRun, label: str) -> dict[str, float]:
             bar.n = min(elapsed, cap)
             bar.set_postfix_str(
                 f"force ratio {row['unbalanced_force_ratio']:.1e} "
+                f"(max {row['max_unbalanced_force_ratio']:.1e}) "
                 f"KE ratio {row['kinetic_ratio']:.1e} p' {row['wall_p']:.3g} Pa"
             )
             done = equilibrium_reached(row, run)
@@ -344,6 +346,7 @@ def run_prepare(config: Config, json_summary: bool = False) -> dict:
         "wall_p": final["wall_p"],
         "stress_agreement_rel": final["stress_agreement_rel"],
         "unbalanced_force_ratio": final["unbalanced_force_ratio"],
+        "max_unbalanced_force_ratio": final["max_unbalanced_force_ratio"],
         "kinetic_ratio": final["kinetic_ratio"],
         "overlap_rel": final["overlap_rel"],
         "coordination": final["coordination"],
@@ -373,6 +376,7 @@ def run_prepare(config: Config, json_summary: bool = False) -> dict:
                 for k in (
                     "stress_agreement_rel",
                     "unbalanced_force_ratio",
+                    "max_unbalanced_force_ratio",
                     "kinetic_ratio",
                     "overlap_rel",
                     "coordination",

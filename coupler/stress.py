@@ -118,12 +118,19 @@ def platen_velocity_for(
     return shear_rate * height / 4.0
 
 
-def unbalanced_force_ratio(forces: np.ndarray, contacts: Contacts) -> float:
-    """Equilibrium measure: max |net particle force| / mean |contact force| of loaded contacts."""
+def unbalanced_force_ratios(forces: np.ndarray, contacts: Contacts) -> tuple[float, float]:
+    """Equilibrium measures: (mean, max) |net in-plane particle force| / mean |contact force|
+    of loaded contacts.
+
+    The mean is the usual criterion of DEM codes (PFC's "average ratio"); the max over all
+    particles grows with N, since a few lightly held spheres always carry most of the
+    residual.  Both (inf, inf) without loaded contacts.
+    """
     f = np.linalg.norm(contacts.pair_force[contacts.active_pairs], axis=1)
     if f.size == 0:
-        return np.inf
-    return float(np.max(np.linalg.norm(forces[:, :2], axis=1)) / np.mean(f))
+        return np.inf, np.inf
+    net = np.linalg.norm(forces[:, :2], axis=1)
+    return float(np.mean(net) / np.mean(f)), float(np.max(net) / np.mean(f))
 
 
 def kinetic_energy(
@@ -245,7 +252,8 @@ def measures(
     ``particles`` as :func:`coupler.specimen.read_particles`; ``wall_tensor`` (2, 2) Pa from
     the platen forces; ``volume`` = A L_z (m^3).  Keys: sxx, syy, sxy, p, q, ratio (contact
     stress, Eqs. 9-10, 27-28), wall_sxx, wall_syy, wall_p, wall_q, stress_agreement_rel
-    (max |contact - wall| normal component / wall p'), coordination, unbalanced_force_ratio,
+    (max |contact - wall| normal component / wall p'), coordination, unbalanced_force_ratio
+    and max_unbalanced_force_ratio (:func:`unbalanced_force_ratios`),
     kinetic_energy (J), kinetic_ratio (kinetic / elastic energy), overlap_rel (mean overlap of
     loaded contacts / mean diameter).
     """
@@ -262,6 +270,7 @@ def measures(
     loaded = contacts.active_pairs
     i, j = contacts.pair_index[loaded, 0], contacts.pair_index[loaded, 1]
     overlap = radii[i] + radii[j] - np.linalg.norm(pos[i, :2] - pos[j, :2], axis=1)
+    mean_unbalanced, max_unbalanced = unbalanced_force_ratios(particles["forces"], contacts)
     row = {
         "sxx": sigma[0, 0],
         "syy": sigma[1, 1],
@@ -275,7 +284,8 @@ def measures(
         "wall_q": float(wq),
         "stress_agreement_rel": float(agreement / wp) if wp > 0 else np.inf,
         "coordination": coordination_number(contacts, len(radii)),
-        "unbalanced_force_ratio": unbalanced_force_ratio(particles["forces"], contacts),
+        "unbalanced_force_ratio": mean_unbalanced,
+        "max_unbalanced_force_ratio": max_unbalanced,
         "kinetic_energy": kinetic,
         "kinetic_ratio": kinetic / elastic if elastic > 0 else np.inf,
         "overlap_rel": float(np.mean(overlap) / (2.0 * np.mean(radii))) if overlap.size else 0.0,

@@ -193,6 +193,8 @@ def _summary(config, run, first, last, beta, specimen_attrs, wall_clock, out) ->
         "lbm_steps": run.solver.step_count, "dem_substeps": run.plan.substeps,
         "lbm_dt": run.plan.lbm_dt, "dem_dt": run.plan.dem_dt, "tau": run.units.tau,
         "step_time_split": run.stepper.timer.split(),
+        "lattice_time_split": {k: v / max(run.stepper.timer.steps, 1)
+                               for k, v in run.solver.time_split.items()},
     }
 
 

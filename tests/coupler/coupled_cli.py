@@ -4,33 +4,16 @@ its first checkpoint is complete.  Shared by the restart and the MPI tests."""
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import os
-import shutil
 import signal
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import h5py
 
-ROOT = Path(__file__).resolve().parents[2]
-MPIRUN = shutil.which("mpirun")
-
-
-def write_toml(config, path):
-    """The test config as a TOML file for the command line (JSON spells the strings, numbers,
-    booleans and lists of these tables as TOML does)."""
-    lines = []
-    for name, table in dataclasses.asdict(config).items():
-        if not isinstance(table, dict):
-            continue
-        lines.append(f"[{name}]")
-        lines += [f"{key} = {json.dumps(value)}" for key, value in table.items()
-                  if value is not None]
-    path.write_text("\n".join(lines) + "\n")
+from coupler.config import write_config
+from lbm.launch import ROOT, parallel_command
 
 
 def series(path):
@@ -42,20 +25,9 @@ def series(path):
 def biaxial_command(config, toml, ranks: int, *options) -> tuple[list[str], dict]:
     """Command and environment of ``demlbm biaxial TOML --mode coupled --json`` on ``ranks``
     ranks (``mpirun -np ranks`` when more than one)."""
-    write_toml(config, toml)
-    cmd = []
-    if ranks > 1:
-        cmd.append(MPIRUN)
-        if hasattr(os, "geteuid") and os.geteuid() == 0:
-            cmd.append("--allow-run-as-root")
-        cmd += ["--oversubscribe", "-np", str(ranks)]
-    cmd += [sys.executable, "-m", "coupler.cli", "biaxial", str(toml), "--mode", "coupled",
-            "--json", *options]
-    env = dict(os.environ, OMPI_MCA_mpi_yield_when_idle="1",
-               PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
-    if ranks > 1:
-        env["NUMBA_NUM_THREADS"] = "1"
-    return cmd, env
+    write_config(config, toml)
+    return parallel_command(ranks, ["-m", "coupler.cli", "biaxial", str(toml), "--mode",
+                                    "coupled", "--json", *options])
 
 
 def run_biaxial(config, toml, ranks: int, *options) -> dict:

@@ -15,9 +15,10 @@ def test_preparation_reaches_static_equilibrium_under_the_confining_stress(prepa
     config, summary = prepared
     s = config.specimen
     assert summary["equilibrium"]
-    # the criterion of coupler.prepare: max unbalanced force / mean contact force < 1e-3,
+    # the criterion of coupler.prepare: mean unbalanced force / mean contact force < 1e-3,
     # kinetic / elastic energy < 1e-4, every platen within 1 % of sigma_c
     assert summary["unbalanced_force_ratio"] < s.force_ratio_tolerance == 1e-3
+    assert summary["max_unbalanced_force_ratio"] >= summary["unbalanced_force_ratio"]
     assert summary["kinetic_ratio"] < s.kinetic_ratio_tolerance == 1e-4
     assert summary["wall_p"] == pytest.approx(s.confining_stress, rel=s.stress_tolerance)
 

@@ -20,7 +20,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.coupler.coupled_cli import MPIRUN, check_kill_and_restart, run_biaxial, series
+from lbm.launch import MPIRUN
+from tests.coupler.coupled_cli import check_kill_and_restart, run_biaxial, series
 from tests.coupler.test_coupled_runs import _copy_specimen, coupled_config
 
 pytestmark = [pytest.mark.slow, pytest.mark.mpi,

@@ -22,29 +22,19 @@ Timing (warm numba cache, loaded 2-core machine): about 8 s for 2 ranks, 15-20 s
 """
 
 import json
-import os
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
+from lbm.launch import MPIRUN, ROOT, parallel_command
+
 SCRIPT = Path(__file__).with_name("mpi_lattice_check.py")
 WALLS_SCRIPT = Path(__file__).with_name("mpi_walls_check.py")
-MPIRUN = shutil.which("mpirun")
 
 
 def _launch(ranks, *args, timeout=150, script=SCRIPT):
-    cmd = [MPIRUN]
-    if hasattr(os, "geteuid") and os.geteuid() == 0:
-        cmd.append("--allow-run-as-root")
-    cmd += ["--oversubscribe", "-np", str(ranks), sys.executable, str(script), *args]
-    env = dict(os.environ, NUMBA_NUM_THREADS="1", OMP_NUM_THREADS="1",
-               OMPI_MCA_rmaps_base_oversubscribe="1",
-               OMPI_MCA_mpi_yield_when_idle="1",
-               PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    cmd, env = parallel_command(ranks, [str(script), *args])
     proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
                           timeout=timeout)
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
