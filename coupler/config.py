@@ -305,6 +305,9 @@ class FluidConfig:
             _fail("fluid", "tau", self.tau, "must exceed 0.5 (positive viscosity)")
 
 
+PLATEN_FLUID_STRESS = ("pore_pressure", "momentum_exchange")
+
+
 @dataclass(frozen=True)
 class CouplingConfig:
     """B-value test and coupled DEM-LBM runs (Section 4)."""
@@ -325,9 +328,18 @@ class CouplingConfig:
     control_steps: int = 20
     """DEM steps between two platen-control updates in coupled runs (LIGGGHTS re-initialises
     when a platen velocity changes, so updating every LBM step would be costly)."""
+    platen_fluid_stress: str = "pore_pressure"
+    """How the fluid's normal stress on a platen is measured: ``pore_pressure`` (the pressure
+    of the cells next to the platen weighted by their fluid fraction,
+    :meth:`lbm.solver.FluidSolver.platen_pore_pressures_si`) or ``momentum_exchange`` (the
+    bounce-back momentum of every cell next to it, the lattice fluid inside touching
+    particles included; biased in a sheared packing, docs/status.md)."""
 
     def __post_init__(self):
         s = "coupling"
+        if self.platen_fluid_stress not in PLATEN_FLUID_STRESS:
+            _fail(s, "platen_fluid_stress", self.platen_fluid_stress,
+                  f"must be one of {', '.join(PLATEN_FLUID_STRESS)}")
         if not self.bvalue_compressibilities:
             _fail(s, "bvalue_compressibilities", [], "must list at least one value")
         for value in self.bvalue_compressibilities:

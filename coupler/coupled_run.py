@@ -91,7 +91,8 @@ class CoupledRun:
         control = self.solver.step_count % self.control_every == 0
 
         def fluid_on_platens():
-            platens.set_external_forces(fluid_normal_forces(self.solver, platens))
+            platens.set_external_forces(fluid_normal_forces(
+                self.solver, platens, self.config.coupling.platen_fluid_stress))
 
         held = self.control_every * self.plan.lbm_dt
         self.stepper.step(platen_state(platens), control=fluid_on_platens,

@@ -15,6 +15,7 @@ import sys
 import numpy as np
 
 from coupler.config import Config, ConfigError
+from coupler.coupling import CoupledInstability
 from coupler.platens import NAMES, Platens
 from lbm.lattice import CS2
 from lbm.solver import FluidSolver, PlatenState
@@ -94,9 +95,26 @@ def platen_state(platens: Platens) -> PlatenState:
     )
 
 
-def fluid_normal_forces(solver: FluidSolver, platens: Platens) -> dict[str, float]:
+def fluid_normal_forces(solver: FluidSolver, platens: Platens,
+                        measure: str = "pore_pressure") -> dict[str, float]:
     """Compressive normal force (N) of the fluid on each platen, relative to the reference
-    pressure: ``N = -(F . n_in)`` as for the particles' force (:mod:`coupler.platens`)."""
+    pressure, by ``[coupling] platen_fluid_stress``:
+
+    - ``pore_pressure``: N = p_w l L_z, the pore pressure next to the platen
+      (:meth:`lbm.solver.FluidSolver.platen_pore_pressures_si`) on the platen's contact
+      length times the slab thickness, the area its particle stress is measured on;
+    - ``momentum_exchange``: N = -(F . n_in) of the bounce-back force, as for the particles'
+      force (:mod:`coupler.platens`).
+    """
+    if measure == "pore_pressure":
+        pressure = solver.platen_pore_pressures_si()
+        if not np.isfinite(pressure).all():
+            raise CoupledInstability(
+                f"LBM step {solver.step_count}: a platen has no pore fluid next to it "
+                f"(pore pressures {pressure} Pa): particles cover its whole length; use "
+                "[coupling] platen_fluid_stress = \"momentum_exchange\" or a wider specimen")
+        return {n: float(pressure[k]) * platens.contact_length(n) * platens.thickness
+                for k, n in enumerate(NAMES)}
     forces = solver.platen_forces_si()
     return {
         n: -float(forces[k, platens.platens[n].axis]) * platens.platens[n].inward

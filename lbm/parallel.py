@@ -206,7 +206,7 @@ class ParallelFluid(PlatenMotion):
         self._shift = np.array([x0 - gx, x0 - gx, y0 - gy, y0 - gy], dtype=np.int64)
         self._window = np.array([gx, gx + self.owned[0], gy, gy + self.owned[1]],
                                 dtype=np.int64)
-        self._wacc = np.zeros((nz, 4, 4))
+        self._wacc = np.zeros((nz, 4, 6))
         self._body_force = np.zeros(3)
         self._buf = {}
         self._set_particle_arrays(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)),
@@ -216,7 +216,7 @@ class ParallelFluid(PlatenMotion):
                            "mapping": 0.0, "check": 0.0}
         self._keeps_books = self.rank == 0
         self._init_platens()
-        self._platen_force_total = np.zeros((4, 3))
+        self._platen_force_total = np.zeros((4, 5))
 
     # ---- geometry helpers -----------------------------------------------------------------
     @property
@@ -418,8 +418,8 @@ class ParallelFluid(PlatenMotion):
             t0 = time.perf_counter()
             buf = np.concatenate([self._partial_force.ravel(), self._platen_force.ravel()])
             self.comm.Allreduce(MPI.IN_PLACE, buf, op=MPI.SUM)
-            self._particle_force = buf[:-12].reshape(-1, 6)
-            self._platen_force_total = buf[-12:].reshape(4, 3)
+            self._particle_force = buf[:-20].reshape(-1, 6)
+            self._platen_force_total = buf[-20:].reshape(4, 5)
             self._forces_reduced = True
             self.time_split["forces"] += time.perf_counter() - t0
         return self._particle_force
@@ -491,8 +491,13 @@ class ParallelFluid(PlatenMotion):
     def platen_forces_si(self):
         """(4, 3) N: fluid force on each platen, last step (collective; see
         :meth:`lbm.solver.FluidSolver.platen_forces_si`)."""
+        return self.units.force_to_si(self._platen_books()[:, :3].copy())
+
+    def _platen_books(self):
+        """(4, 5) platen force and pore-pressure sums of the last step, summed over ranks
+        (collective)."""
         self._reduced_forces()
-        return self.units.force_to_si(self._platen_force_total.copy())
+        return self._platen_force_total
 
     def _owned_moments(self):
         rho, u = moments(self._f, self._body_force)
@@ -620,5 +625,5 @@ class ParallelFluid(PlatenMotion):
         self._platen_force_total = self._platen_force
         self._forces_reduced = True
         if not self._keeps_books:
-            self._platen_force = np.zeros((4, 3))
+            self._platen_force = np.zeros((4, 5))
         self.step_count = int(d["step_count"])

@@ -11,7 +11,8 @@ which cells through three hooks, and keeps its share of the books:
 * ``_strip`` (4,): this process' share of the strip books of :mod:`lbm.walls` (the whole
   books on one process; on a decomposed lattice rank 0 also holds the initial strips and
   the global books are the sum over ranks);
-* ``_platen_force`` (4, 3): this process' share of the fluid force on each platen.
+* ``_platen_force`` (4, 5): this process' share of the fluid force on each platen (x, y,
+  z) and of the two sums of its pore pressure (:func:`platen_pore_pressures`).
 
 Hooks of the host: ``_mean_density_lu()`` (the whole lattice's mean density),
 ``_move_rectangle(new_rect, v_lu)`` (cover / uncover the cells of the process' share) and
@@ -71,7 +72,7 @@ class PlatenMotion:
         nx, ny, _ = self.shape
         self._rect = np.array([0, nx - 1, 0, ny - 1], dtype=np.int64)
         self._strip = np.zeros(4)
-        self._platen_force = np.zeros((4, 3))
+        self._platen_force = np.zeros((4, 5))
         self._platen_lu = np.array([-0.5, nx - 0.5, -0.5, ny - 0.5])
         self._platen_v_lu = np.zeros((4, 3))
         if self.walls:
@@ -145,15 +146,36 @@ class PlatenMotion:
         return np.array([ry, ry, rx, rx])
 
     def _book_wall_step(self, w):
-        """After a step: book this process' wall sums ``w`` (4, 4: injected mass, force x,
-        y, z per platen), then advance the platens by one step of their velocity."""
+        """After a step: book this process' wall sums ``w`` (4, 6: injected mass, force x,
+        y, z, pore-pressure sums per platen), then advance the platens by one step of their
+        velocity."""
         self._strip += w[:, 0]
-        self._platen_force = w[:, 1:4] * self._area_ratio()[:, None]
+        self._platen_force = np.concatenate([w[:, 1:4] * self._area_ratio()[:, None],
+                                             w[:, 4:6]], axis=1)
         v = self._platen_v_lu
         self._platen_lu += np.array([v[0, 0], v[1, 0], v[2, 1], v[3, 1]])
         new_rect = fluid_rectangle(self._platen_lu, self.shape, xwall="x" in self.walls)
         if not np.array_equal(new_rect, self._rect):
             self._move_rectangle(new_rect, v)
+
+    def platen_pore_pressures_si(self):
+        """(4,) Pa: pore pressure on each platen (x-min, x-max, y-min, y-max), last step,
+        relative to the reference: the mean pressure of the cells next to the platen, each
+        weighted by its fluid fraction ``1 - eps`` (collective on a decomposed lattice).
+
+        This, not the momentum exchange of :meth:`platen_forces_si`, is the fluid's normal
+        stress on a platen in a packing: the lattice fluid inside particles that touch the
+        platen is not pore fluid (the PSM keeps it on the lattice but drives it at the solid
+        velocity), and as the contacts load and unload it is squeezed or stretched far from
+        the pore pressure (measured, docs/status.md: -100 Pa next to the lateral and +360 Pa
+        next to the axial platens at 72 Pa of pore pressure); the momentum exchange passes
+        that pressure to the platen. A platen covered by particles along its whole length
+        has no pore pressure: NaN.
+        """
+        sums = self._platen_books()[:, 3:5]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            rho = 1.0 + sums[:, 0] / sums[:, 1]
+        return self.units.density_lu_to_pressure_si(rho)
 
     def platen_positions_si(self):
         """(4,) m: current platen positions (x-min, x-max, y-min, y-max)."""

@@ -138,7 +138,7 @@ class FluidSolver(PlatenMotion):
         self._eps = np.zeros((2, nz, ny, nx), np.float32)
         self._ids = np.full((2, nz, ny, nx), -1, np.int32)
         self._stats = np.zeros((nz, 3))
-        self._wacc = np.zeros((nz, 4, 4))
+        self._wacc = np.zeros((nz, 4, 6))
         self._period = np.array([0.0 if "x" in self.walls else nx,
                                  0.0 if "y" in self.walls else ny, nz], dtype=np.float64)
         self._body_force = np.zeros(3)
@@ -242,7 +242,11 @@ class FluidSolver(PlatenMotion):
         exerts no force), from the momentum exchange of the bounce-back links, scaled by
         the platen's physical / lattice area (its lattice face spans whole cells).
         """
-        return self.units.force_to_si(self._platen_force.copy())
+        return self.units.force_to_si(self._platen_books()[:, :3].copy())
+
+    def _platen_books(self):
+        """(4, 5) platen force and pore-pressure sums of the last step (lattice units)."""
+        return self._platen_force
 
     def fluid_cells(self):
         """Index ``(slice_z, slice_y, slice_x)`` of the fluid cells between the platens."""

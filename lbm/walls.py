@@ -86,12 +86,14 @@ def strip_offsets(platens_lu, rect):
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _gather_cell_walls(f, z, y, x, rect, xwall, vw, buf, wacc):
+def _gather_cell_walls(f, z, y, x, rect, xwall, vw, eps, buf, wacc):
     """Pull one fluid cell next to platens into ``buf[:, x]`` with moving bounce-back.
 
     ``vw`` (4, 3) are the platen velocities (lattice units; normal and sliding parts);
-    ``xwall`` says whether x is bounded by platens (else periodic). ``wacc[w]`` (4,)
-    accumulates, per platen, the injected mass and the force (x, y, z) on the platen.
+    ``xwall`` says whether x is bounded by platens (else periodic). ``wacc[w]`` (6,)
+    accumulates, per platen, the injected mass, the force (x, y, z) on the platen, and
+    the cell's density deviation and weight for the pore pressure on the platen, both
+    weighted by the cell's fluid fraction ``1 - eps`` (:func:`wall_step`).
     """
     nz, nx = f.shape[1], f.shape[3]
     i0, i1, j0, j1 = rect[0], rect[1], rect[2], rect[3]
@@ -144,13 +146,27 @@ def _gather_cell_walls(f, z, y, x, rect, xwall, vw, buf, wacc):
             wacc[w, 1] += px
             wacc[w, 2] += py
             wacc[w, 3] += pz
+    wet = 1.0 - (eps[0, z, y, x] + eps[1, z, y, x])
+    dens = wet * (rho_w - 1.0)
+    if xwall and x == i0:
+        wacc[0, 4] += dens
+        wacc[0, 5] += wet
+    if xwall and x == i1:
+        wacc[1, 4] += dens
+        wacc[1, 5] += wet
+    if y == j0:
+        wacc[2, 4] += dens
+        wacc[2, 5] += wet
+    if y == j1:
+        wacc[3, 4] += dens
+        wacc[3, 5] += wet
 
 
 @njit(cache=True, fastmath=FASTMATH)
 def _update_range(f, g, z, y, x0, x1, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels,
                   omegas, period, buf, mom, sol, acc, chunk, wacc):
     for x in range(x0, x1):
-        _gather_cell_walls(f, z, y, x, rect, xwall, vw, buf, wacc)
+        _gather_cell_walls(f, z, y, x, rect, xwall, vw, eps, buf, wacc)
     moments_row(buf, x0, x1, mom)
     if solid_row(eps, ids, z, y, x0, x1, mom, tau, centres, vels, omegas, period, sol, acc,
                  chunk, x0, x1):
@@ -177,9 +193,11 @@ def wall_step(f, g, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels, omeg
         True if x is bounded by the x platens, False if x is periodic (y platens only).
     vw : (4, 3) float64
         Velocity of each platen (x-min, x-max, y-min, y-max), lattice units.
-    wacc : (nz, 4, 4) float64, out
+    wacc : (nz, 4, 6) float64, out
         Per z plane and platen: injected mass, force x, y, z on the platen (lattice units,
-        relative to the reference pressure).
+        relative to the reference pressure), and over the cells next to the platen the sums
+        of ``(1 - eps) (rho - 1)`` and of ``1 - eps`` (``eps`` the cell's particle covering
+        fraction): the pore pressure on the platen is their ratio times c_s^2.
     window : (4,) int64
         ``x0, x1, y0, y1``: only perimeter cells with ``x0 <= x < x1``, ``y0 <= y < y1`` are
         updated (the whole array on one process, the owned cells of a block otherwise).

@@ -87,9 +87,10 @@ def advance(solver, k0, k1):
 
 
 def readings(solver):
-    """Collective readings: (mass, pressure, platen forces, particle forces) of the last step."""
+    """Collective readings: (mass, pressure, platen forces, platen pore pressures, particle
+    forces) of the last step."""
     return (solver.fluid_mass_lu(), solver.mean_pressure_si(), solver.platen_forces_si(),
-            solver.particle_forces_lu())
+            solver.platen_pore_pressures_si(), solver.particle_forces_lu())
 
 
 def rel(a, b):
@@ -103,7 +104,7 @@ def run_case(comm, dims, steps):
     advance(par, 0, steps // 2)
     ckpt = par.state()
     advance(par, steps // 2, steps)
-    mass, pressure, pforce, fforce = readings(par)
+    mass, pressure, pforce, ppore, fforce = readings(par)
     f_par = par.gather_populations()
     rect = par._rect.copy()
 
@@ -122,8 +123,8 @@ def run_case(comm, dims, steps):
         advance(ser, 0, steps // 2)
         ser_state = ser.state()
         advance(ser, steps // 2, steps)
-        s_mass, s_pressure, s_pforce = ser.fluid_mass_lu(), ser.mean_pressure_si(), \
-            ser.platen_forces_si()
+        s_mass, s_pressure, s_pforce, s_ppore = ser.fluid_mass_lu(), ser.mean_pressure_si(), \
+            ser.platen_forces_si(), ser.platen_pore_pressures_si()
         s_fforce = ser._particle_force
         diff = np.abs(f_par - ser._f)
         scale = np.abs(ser._f).max()
@@ -138,6 +139,7 @@ def run_case(comm, dims, steps):
                "mass_rel_diff": abs(mass - s_mass) / s_mass,
                "pressure_rel_diff": abs(pressure - s_pressure) / abs(s_pressure),
                "platen_force_rel_diff": rel(pforce, s_pforce),
+               "platen_pore_pressure_rel_diff": rel(ppore, s_ppore),
                "particle_force_rel_diff": rel(fforce[:, :3], s_fforce[:, :3]),
                "particle_torque_rel_diff": rel(fforce[:, 3:], s_fforce[:, 3:]),
                "restart_bitwise_equal": bool(np.array_equal(f_again, f_par)),
@@ -161,7 +163,9 @@ def run_case(comm, dims, steps):
                          and out["mass_rel_diff"] < 1e-13
                          and out["restart_mass_rel_diff"] < 1e-13
                          and out["pressure_rel_diff"] < 1e-13
-                         and max(out["platen_force_rel_diff"], out["particle_force_rel_diff"],
+                         and max(out["platen_force_rel_diff"],
+                                 out["platen_pore_pressure_rel_diff"],
+                                 out["particle_force_rel_diff"],
                                  out["particle_torque_rel_diff"]) < 1e-12)
     return out
 

@@ -72,3 +72,29 @@ def test_corner_cells_see_both_platens():
 def test_fluid_rectangle_rejects_platens_at_the_box_edge():
     with pytest.raises(ValueError, match="platens"):
         fluid_rectangle([-0.3, 10.0, 2.0, 8.0], (12, 12, 3))
+
+
+def test_platen_pore_pressure_leaves_out_the_fluid_inside_particles():
+    # a sphere (radius 4 cells) overlapping the x-min platen; the lattice fluid at rest at
+    # pore pressure p1 (density 1 + 2^-13, exact in binary), except inside the cells the
+    # sphere covers fully, held at 1 + 2^-10 (the squeezed fluid of a loading contact,
+    # docs/status.md).
+    # The pore pressure on every platen is p1 to round-off (1e-12), as the fully covered
+    # cells weigh nothing; the momentum exchange passes their pressure to the x-min platen.
+    n, r = 20, 4.0
+    dx = UNITS.dx
+    solver = FluidSolver((n, n, 9), UNITS, walls=True)
+    solver.set_platens(PlatenState(position=np.array([1.3, n - 1.7, 1.3, n - 1.7]) * dx,
+                                   velocity=np.zeros(4)))
+    x_min = solver.platen_positions_si()[0]
+    centre = np.array([[x_min + 0.8 * r * dx, 0.5 * n * dx, 4.5 * dx]])
+    solver.set_particles(centre, np.zeros((1, 3)), np.zeros((1, 3)), np.array([r * dx]))
+    covered = solver.solid_fraction() >= 1.0
+    assert covered[:, :, solver.fluid_cells()[2].start].any()
+    solver.set_equilibrium(np.where(covered, 1.0 + 2.0**-10, 1.0 + 2.0**-13), np.zeros(3))
+    solver.step(1)
+    p1 = UNITS.density_lu_to_pressure_si(1.0 + 2.0**-13)
+    np.testing.assert_allclose(solver.platen_pore_pressures_si(), p1, rtol=1e-12)
+    length_z = (solver.platen_positions_si()[3] - solver.platen_positions_si()[2]) * 9 * dx
+    exchange = -solver.platen_forces_si()[0, 0] / length_z
+    assert exchange > 1.1 * p1
