@@ -200,14 +200,16 @@ def _summary(config, run, first, last, beta, specimen_attrs, wall_clock, out) ->
 
 def warn_nonuniform_pore_pressure(row: dict, confining_stress: float) -> None:
     """Warn when the fluid presses on the axial platens harder than on the lateral ones by
-    more than ``NONUNIFORM_PORE_PRESSURE`` of sigma_c: the pore pressure has not
-    equalised across the specimen, so the test is not quasi-static for the fluid."""
+    more than ``NONUNIFORM_PORE_PRESSURE`` of sigma_c: the pore pressure next to the
+    platens is not uniform, so the undrained test is not the uniform one of Skempton's
+    theory (measured causes and sizes: docs/status.md)."""
     gap = row["pore_pressure_axial"] - row["pore_pressure_lateral"]
     if abs(gap) > NONUNIFORM_PORE_PRESSURE * confining_stress:
         print(f"warning: the pore pressure on the axial platens exceeds that on the lateral "
-              f"ones by {gap:.3g} Pa ({gap / confining_stress:.2f} of sigma_c): the loading "
-              "is too fast for the pore fluid to equalise (the gap grows with V_N, "
-              "docs/status.md); lower [biaxial] inertial_number / platen_velocity",
+              f"ones by {gap:.3g} Pa ({gap / confining_stress:.2f} of sigma_c): the pore "
+              "pressure is not uniform (part loading rate, part the lattice fluid between "
+              "touching particles, docs/status.md); a lower [biaxial] inertial_number / "
+              "platen_velocity reduces the rate part",
               file=sys.stderr)
 
 
