@@ -1,7 +1,8 @@
 """Strong scaling of the coupled undrained biaxial run over MPI ranks, JSON report.
 
 ``main(argv)`` prepares the specimen of ``--config`` once (serially, into this benchmark's own
-output directory ``runs/bench_coupled/<config name>``, reused when present), then runs the
+output directory ``--workdir``/<config name>, by default ``runs/bench_coupled/``, reused when
+present), then runs the
 user's command ``demlbm biaxial CONFIG --mode coupled --json`` to ``--strain`` axial strain,
 once per rank count of ``--ranks`` (``mpirun -np R`` for R > 1, ``--threads`` numba threads
 per rank), and reads each run's JSON summary. Per rank count it reports:
@@ -51,17 +52,19 @@ def build_parser():
                    help="numba threads per rank (default 1, so ranks are compared alone)")
     p.add_argument("--strain", type=float, default=0.002,
                    help="axial strain of each timed run (default 0.002)")
+    p.add_argument("--workdir", default=str(BENCH_DIR),
+                   help="where the specimen and the runs go (default runs/bench_coupled)")
     return p
 
 
-def bench_config(config_path: str, strain: float):
+def bench_config(config_path: str, strain: float, workdir: str | Path = BENCH_DIR):
     """The user's config with this benchmark's output directory and final strain (snapshots
     and checkpoints beyond the short run dropped), and the TOML written for the runs."""
     config = load_config(config_path)
     if not 0 < strain <= config.biaxial.axial_strain_final:
         raise SystemExit(f"--strain must be in (0, {config.biaxial.axial_strain_final}] "
                          f"([biaxial] axial_strain_final of {config_path}), got {strain}")
-    out = BENCH_DIR / Path(config_path).stem
+    out = Path(workdir) / Path(config_path).stem
     out.mkdir(parents=True, exist_ok=True)
     config = dataclasses.replace(
         config,
@@ -104,7 +107,7 @@ def timed_run(toml: Path, ranks: int, threads: int) -> dict:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     ranks = [int(r) for r in args.ranks.split(",") if r.strip()]
-    config, toml = bench_config(args.config, args.strain)
+    config, toml = bench_config(args.config, args.strain, args.workdir)
     if not (config.run.path / SPECIMEN_H5).is_file():
         cmd, env = parallel_command(1, ["-m", "coupler.cli", "prepare", str(toml)],
                                     threads=args.threads)

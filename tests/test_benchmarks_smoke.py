@@ -1,4 +1,5 @@
-"""Smoke test of ``demlbm bench lbm``: the harness runs on a tiny grid and reports every key.
+"""Smoke tests of ``demlbm bench lbm`` (the harness runs on a tiny grid and reports every key)
+and ``demlbm bench coupled`` (two short coupled runs of the demo specimen).
 
 Asserts nothing about time (performance.md: tests never assert on time); the peer (lbmpy, an
 optional extra) and fp32 are skipped so that even a cold numba cache stays under 30 s.
@@ -6,7 +7,10 @@ optional extra) and fp32 are skipped so that even a cold numba cache stays under
 
 import json
 
+import pytest
+
 from benchmarks.lbm_bench import main
+from lbm.launch import MPIRUN, ROOT
 
 TOP_KEYS = {"bandwidth_gb_s", "cells", "threads", "shape", "kernels", "mapping_fraction_of_step"}
 KERNEL_KEYS = {"name", "precision", "mlups", "bytes_per_update", "roofline_fraction",
@@ -28,3 +32,32 @@ def test_bench_lbm_json_has_the_report_keys(capsys):
         assert KERNEL_KEYS <= k.keys()
         assert k["bytes_per_update"] == {"fp64": 240, "fp32": 120}[k["precision"]] + (
             16 if k["name"] == "psm" else 0)
+
+
+COUPLED_RUN_KEYS = {"ranks", "seconds_per_step", "lbm_steps_per_s", "step_time_split",
+                    "lattice_time_split", "halo_fraction_of_step", "speedup", "efficiency"}
+
+
+@pytest.mark.mpi
+@pytest.mark.skipif(MPIRUN is None, reason="mpirun not found on PATH")
+def test_bench_coupled_json_reports_both_rank_counts(tmp_path, capsys):
+    # the demo specimen, 0.02% strain on 1 and 2 ranks: the harness, not the timing
+    from benchmarks.coupled_scaling import main as bench_coupled
+
+    code = bench_coupled(["--json", "--ranks", "1,2", "--strain", "2e-4",
+                          "--workdir", str(tmp_path)])
+    report = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert [r["ranks"] for r in report["runs"]] == [1, 2]
+    for run in report["runs"]:
+        assert COUPLED_RUN_KEYS <= run.keys()
+        assert run["lbm_steps"] > 0
+    assert report["runs"][0]["speedup"] == 1.0
+    assert "halo" in report["runs"][1]["lattice_time_split"]
+
+
+def test_bench_coupled_rejects_a_strain_beyond_the_config():
+    from benchmarks.coupled_scaling import bench_config
+
+    with pytest.raises(SystemExit, match="--strain"):
+        bench_config(str(ROOT / "examples" / "demo.toml"), 1.0)
