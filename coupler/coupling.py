@@ -108,6 +108,11 @@ class CoupledStepper:
         self.solver = solver
         self.plan = plan
         self.timer = StepTimer()
+        self.last_positions = None
+        """(N, 3) particle positions (m) the last step mapped, None before the first step."""
+        self.last_forces = None
+        """(N, 3) hydrodynamic forces (N) of the last step, in the order of
+        ``last_positions``."""
 
     def step(self, platen_state, control=None, advance=None) -> None:
         """One LBM step and its DEM substeps.
@@ -139,6 +144,7 @@ class CoupledStepper:
         t3 = time.perf_counter()
         forces[:, 2] = 0.0  # monolayer: no out-of-plane force ...
         torques[:, :2] = 0.0  # ... and no in-plane torque
+        self.last_positions, self.last_forces = positions, forces
         if lmp.ranks > 1:   # the full (rank-summed) force of every particle, to its owner
             lmp.set_hydrodynamics_by_id(np.arange(1, len(forces) + 1), forces, torques,
                                         missing="ignore")

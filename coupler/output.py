@@ -20,6 +20,12 @@ Layout (SI units; compression positive; 2D tensors are (.., 2, 2) with 0 = x, 1 
                                    wall_sxx, wall_syy, wall_p, wall_q, stress_agreement_rel,
                                    coordination, inertial_number, kinetic_energy,
                                    position_/speed_/force_/external_force_/stress_<platen>;
+                                   coupled runs add pore_pressure (mean, Pa),
+                                   pore_pressure_axial/_lateral (on the platens),
+                                   total_stress_<platen>, fluid_mass_lu,
+                                   fluid_mass_change_rel, seepage_sxx/_syy/_q (the
+                                   hydrodynamic forces' stress on the skeleton, Pa),
+                                   seconds_<part>, lbm_step;
                                    callers may add any further column (NaN-padded).
     /snapshots/<nnn>/          attrs: axial_strain, time; datasets as in /particles plus
                                    stress (N,2,2) Pa; <nnn> = 000, 001, ...

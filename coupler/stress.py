@@ -67,6 +67,20 @@ def average_stress(particle_stress: np.ndarray, radii: np.ndarray, volume: float
     return np.einsum("p,pab->ab", vp, particle_stress) / volume
 
 
+def seepage_stress(positions: np.ndarray, forces: np.ndarray, volume: float) -> np.ndarray:
+    """(2, 2) first moment of the hydrodynamic forces on the particles (Pa), compression
+    positive like :func:`average_stress`: sigma_h = -(1/V) sum_p (x_p - x_c) (x) F_p,
+    x_c the mean particle position.
+
+    The load the fluid puts on the skeleton: a pore pressure higher next to the axial
+    platens than next to the lateral ones pushes the particles inwards along y and
+    outwards along x (sigma_h,yy > 0 > sigma_h,xx), and the contacts carry it as extra
+    deviator (docs/status.md). A uniform pore pressure gives no moment.
+    """
+    arm = positions[:, :2] - positions[:, :2].mean(axis=0)
+    return -np.einsum("pa,pb->ab", arm, forces[:, :2]) / volume
+
+
 def principal(stress: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Principal stresses (..., 2) sorted most compressive first, and the angle (rad) of
     sigma_1 from the x axis, of (..., 2, 2) symmetric(ised) tensors."""

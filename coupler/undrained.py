@@ -34,7 +34,7 @@ from coupler.fluid import fluid_units
 from coupler.output import DiscardedResult, ResultFile, reopen_result
 from coupler.platens import NAMES
 from coupler.prepare import load_specimen
-from coupler.stress import platen_velocity_for
+from coupler.stress import platen_velocity_for, seepage_stress
 
 MAX_OVERLAP_REL = 0.05
 """Mean overlap / diameter above which the run stops: the contacts are exploding."""
@@ -71,7 +71,9 @@ def fluid_midplane(run: CoupledRun) -> dict[str, np.ndarray] | None:
 def fluid_columns(run: CoupledRun) -> dict[str, float]:
     """The coupled run's own time-series columns: pore pressure, fluid mass, total stress on
     each platen (particles + fluid), the fluid's normal stress on the axial (top, bottom)
-    and the lateral (left, right) platens, and seconds per LBM step of each part of it."""
+    and the lateral (left, right) platens, the seepage stress of the hydrodynamic forces
+    on the particles (:func:`coupler.stress.seepage_stress`; ``seepage_q`` = (yy - xx) / 2,
+    positive when it adds to the axial load), and seconds per LBM step of each part."""
     platens = run.platens
     row = run.fluid_row()
     for n in NAMES:
@@ -79,6 +81,12 @@ def fluid_columns(run: CoupledRun) -> dict[str, float]:
     fluid = {n: row[f"total_stress_{n}"] - platens.stress(n) for n in NAMES}
     row["pore_pressure_axial"] = 0.5 * (fluid["top"] + fluid["bottom"])
     row["pore_pressure_lateral"] = 0.5 * (fluid["left"] + fluid["right"])
+    seepage = np.zeros((2, 2))      # the fluid is introduced at rest: no force yet
+    if run.stepper.last_forces is not None:
+        seepage = seepage_stress(run.stepper.last_positions, run.stepper.last_forces,
+                                 platens.area * platens.thickness)
+    row["seepage_sxx"], row["seepage_syy"] = float(seepage[0, 0]), float(seepage[1, 1])
+    row["seepage_q"] = 0.5 * (row["seepage_syy"] - row["seepage_sxx"])
     for key, value in run.stepper.timer.split().items():
         row[f"seconds_{key}"] = value
     return row

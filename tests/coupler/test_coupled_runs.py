@@ -8,6 +8,7 @@ percent of axial strain for the undrained test; what is checked does not depend 
 from __future__ import annotations
 
 import h5py
+import numpy as np
 import pytest
 
 from coupler.config import config_from_dict
@@ -65,6 +66,9 @@ def test_undrained_biaxial_conserves_fluid_mass_and_raises_pore_pressure(prepare
         ts = h5["timeseries"]
         assert len(ts["pore_pressure"]) == len(ts["axial_strain"]) >= 4
         assert "fluid" in h5 and len(h5["fluid"]) == 1
+        # the fluid is introduced at rest (no force on the skeleton), then loads it
+        seepage = ts["seepage_q"][...]
+        assert seepage[0] == 0.0 and np.all(np.isfinite(seepage)) and np.any(seepage != 0.0)
 
 
 def test_killed_and_restarted_coupled_run_matches_the_uninterrupted_one(prepared, tmp_path):

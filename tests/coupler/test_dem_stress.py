@@ -15,6 +15,7 @@ from coupler.stress import (
     particle_stresses,
     platen_velocity_for,
     principal,
+    seepage_stress,
 )
 
 
@@ -74,3 +75,19 @@ def test_deviatoric_strain_rate_of_simple_shear_is_the_shear_rate():
     _, _, field = deviatoric_strain_rate_grid(pos, vel, (0.0, 1.0, 0.0, 1.0), cell=0.1)
     # interior cells (edges use one-sided differences of bin means); binning noise ~5 %
     np.testing.assert_allclose(field[2:-2, 2:-2], rate, rtol=0.1)
+
+
+def test_seepage_stress_of_a_pressure_gradient_is_its_first_moment():
+    # particles on a grid in a pore pressure p(y) = g |y| (higher at both axial ends): each
+    # feels F = -V_p grad p = -V_p g sign(y) e_y, so sigma_h,yy = (1/V) sum V_p g |y| and
+    # sigma_h,xx = 0; a uniform pressure (no force) gives no moment. Exact to round-off.
+    xs, ys = np.meshgrid(np.linspace(-4.5, 4.5, 10), np.linspace(-4.5, 4.5, 10))
+    positions = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1) * 1e-6
+    vp, g, volume = 1e-18, 3e6, 1e-15
+    forces = np.zeros_like(positions)
+    forces[:, 1] = -vp * g * np.sign(positions[:, 1])
+    sigma = seepage_stress(positions, forces, volume)
+    expected = vp * g * np.abs(positions[:, 1]).sum() / volume
+    assert sigma[1, 1] == pytest.approx(expected, rel=1e-12)
+    assert abs(sigma[0, 0]) < 1e-12 * expected and abs(sigma[0, 1]) < 1e-12 * expected
+    assert np.all(seepage_stress(positions, np.zeros_like(forces), volume) == 0.0)
