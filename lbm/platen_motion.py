@@ -12,7 +12,7 @@ which cells through three hooks, and keeps its share of the books:
   books on one process; on a decomposed lattice rank 0 also holds the initial strips and
   the global books are the sum over ranks);
 * ``_platen_force`` (4, 5): this process' share of the fluid force on each platen (x, y,
-  z) and of the two sums of its pore pressure (:func:`platen_pore_pressures`).
+  z) and of the two sums of its pore pressure (:meth:`PlatenMotion.platen_pore_pressures_si`).
 
 Hooks of the host: ``_mean_density_lu()`` (the whole lattice's mean density),
 ``_move_rectangle(new_rect, v_lu)`` (cover / uncover the cells of the process' share) and
