@@ -96,7 +96,7 @@ def platen_state(platens: Platens) -> PlatenState:
 
 
 def fluid_normal_forces(solver: FluidSolver, platens: Platens,
-                        measure: str = "pore_pressure") -> dict[str, float]:
+                        measure: str) -> dict[str, float]:
     """Compressive normal force (N) of the fluid on each platen, relative to the reference
     pressure, by ``[coupling] platen_fluid_stress``:
 

@@ -143,8 +143,8 @@ def unbalanced_force_ratios(forces: np.ndarray, contacts: Contacts) -> tuple[flo
     f = np.linalg.norm(contacts.pair_force[contacts.active_pairs], axis=1)
     if f.size == 0:
         return np.inf, np.inf
-    net = np.linalg.norm(forces[:, :2], axis=1)
-    return float(np.mean(net) / np.mean(f)), float(np.max(net) / np.mean(f))
+    net = np.linalg.norm(forces[:, :2], axis=1) / np.mean(f)
+    return float(np.mean(net)), float(np.max(net))
 
 
 def kinetic_energy(

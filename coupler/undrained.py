@@ -215,9 +215,9 @@ def warn_nonuniform_pore_pressure(row: dict, confining_stress: float) -> None:
     if abs(gap) > NONUNIFORM_PORE_PRESSURE * confining_stress:
         print(f"warning: the pore pressure on the axial platens exceeds that on the lateral "
               f"ones by {gap:.3g} Pa ({gap / confining_stress:.2f} of sigma_c): the pore "
-              "pressure is not uniform (part loading rate, part the lattice fluid between "
-              "touching particles, docs/status.md); a lower [biaxial] inertial_number / "
-              "platen_velocity reduces the rate part",
+              "fluid cannot equalise across the specimen at this loading rate, and its "
+              "seepage forces add to q (the gap falls about as I^0.7, docs/status.md); "
+              "lower [biaxial] inertial_number / platen_velocity",
               file=sys.stderr)
 
 

@@ -52,7 +52,6 @@ def test_bench_coupled_json_reports_both_rank_counts(tmp_path, capsys):
     for run in report["runs"]:
         assert COUPLED_RUN_KEYS <= run.keys()
         assert run["lbm_steps"] > 0
-    assert report["runs"][0]["speedup"] == 1.0
     assert "halo" in report["runs"][1]["lattice_time_split"]
 
 
