@@ -4,12 +4,14 @@ What one run does, in this order (nothing is compared across runs):
 
 1. measures the STREAM-copy bandwidth (:mod:`benchmarks.bandwidth`);
 2. times our plain BGK and PSM kernels (70 % FCC bed of spheres) in fp64 and fp32 through
-   ``lbm.solver.FluidSolver`` (:mod:`benchmarks.ours`); MLUPS from the solver's ``'kernel'`` time;
+   ``lbm.solver.FluidSolver`` (:mod:`benchmarks.ours`), in both storage schemes: in place (AA
+   pattern, entries ``bgk`` / ``psm``: what a periodic box runs) and two grids (pull, entries
+   ``bgk_pull`` / ``psm_pull``: what runs with platens); MLUPS from the solver's ``'kernel'`` time;
 3. times the peer, lbmpy 2.0 SRT and PSM, same grid, same threads (:mod:`benchmarks.lbmpy_peer`),
    its repetitions interleaved with ours so that load from elsewhere hits both sides of a ratio;
 4. computes bytes per update, roofline fractions and peer ratios (:mod:`benchmarks.roofline`);
 5. measures the cost of mapping 10,000 paper-sized spheres onto an 825 x 825 x 16 lattice as a
-   fraction of one PSM step on that lattice.
+   fraction of one PSM step on that lattice (pull scheme, as in the paper's runs with platens).
 
 Run as ``demlbm bench lbm [--json]`` or ``python -m benchmarks.lbm_bench [--json]``.
 """
@@ -33,6 +35,8 @@ from benchmarks.roofline import ITEMSIZE, Q, population_bytes, roofline_mlups
 
 DEFAULT_SIDE = 208  # 9.0 M cells: 2.16 GB of fp64 / 1.08 GB of fp32 populations (two grids)
 PEER_KIND = {"bgk": "srt", "psm": "psm"}
+#: our storage schemes, each timed (lbm.solver.FluidSolver ``scheme``)
+SCHEMES = ("aa", "pull")
 MAPPING_SHAPE = (825, 825, 16)
 
 # Bytes per cell our PSM kernel reads besides the populations (lbm/kernels/psm.py, psm_step):
@@ -119,12 +123,14 @@ def _resolve(args) -> tuple[tuple[int, int, int], int, list[str]]:
 
 
 def _measure(kind, prec, shape, threads, args, solid) -> tuple[dict, dict]:
-    """Time our kernel and its peer(s) *interleaved*: rep 1 ours, peer, (scalar peer), rep 2 ...
+    """Time our kernel in each scheme and its peer(s) *interleaved*: rep 1 ours (aa, pull),
+    peer, (scalar peer), rep 2 ...
 
     Interleaving keeps the ratio honest on a shared machine: a burst of load from elsewhere
     hits both sides of the ratio. Each side keeps its best repetition (after 2 warm-up steps).
-    Returns (ours, peers): ours as :func:`benchmarks.ours.summarise` (+ ``bed`` / ``error``),
-    peers ``{"peer": ..., "peer_scalar": ...}`` as :func:`benchmarks.lbmpy_peer.summarise`.
+    Returns (ours, peers): ours ``{scheme: result}``, each as :func:`benchmarks.ours.summarise`
+    (+ ``bed`` / ``error``), peers ``{"peer": ..., "peer_scalar": ...}`` as
+    :func:`benchmarks.lbmpy_peer.summarise`.
 
     A kernel of ours that makes the lattice unphysical (``LatticeInstability``: NaN, negative
     density) is reported with ``mlups = None`` and the solver's message in ``error``.
@@ -132,10 +138,12 @@ def _measure(kind, prec, shape, threads, args, solid) -> tuple[dict, dict]:
     from lbm.diagnostics import LatticeInstability
 
     cells = int(np.prod(shape))
-    solver = ours.make_solver(shape, prec)
-    mine = {"mlups": None, "mlups_wall": None, "seconds_per_step": None}
+    solvers = {scheme: ours.make_solver(shape, prec, scheme) for scheme in SCHEMES}
+    mine = {scheme: {"mlups": None, "mlups_wall": None, "seconds_per_step": None}
+            for scheme in SCHEMES}
     if kind == "psm":
-        mine["bed"] = ours.add_bed(solver, shape)
+        for scheme in SCHEMES:
+            mine[scheme]["bed"] = ours.add_bed(solvers[scheme], shape)
     runners = {}
     if solid is not None:
         peer_kind = PEER_KIND[kind]
@@ -143,34 +151,38 @@ def _measure(kind, prec, shape, threads, args, solid) -> tuple[dict, dict]:
         if args.peer_scalar:
             runners["peer_scalar"], _ = lbmpy_peer.make_runner(
                 peer_kind, prec, shape, threads, False, fields=runners["peer"].fields)
-    try:
-        ours.warm_up(solver)
-    except LatticeInstability as err:
-        mine["error"] = str(err)
+    for scheme in SCHEMES:
+        try:
+            ours.warm_up(solvers[scheme])
+        except LatticeInstability as err:
+            mine[scheme]["error"] = str(err)
     for runner in runners.values():
         runner.run(2)
-    best_ours, best_peer = None, {}
+    best_ours, best_peer = {}, {}
     for _ in range(args.repetitions):
-        if "error" not in mine:
+        for scheme in SCHEMES:
+            if "error" in mine[scheme]:
+                continue
             try:
-                wall, phases = ours.run_steps(solver, args.steps)
+                wall, phases = ours.run_steps(solvers[scheme], args.steps)
             except LatticeInstability as err:
-                mine["error"] = str(err)
+                mine[scheme]["error"] = str(err)
             else:
                 rep = ours.summarise(cells, args.steps, wall, phases)
-                if best_ours is None or rep["mlups"] > best_ours["mlups"]:
-                    best_ours = rep
+                if scheme not in best_ours or rep["mlups"] > best_ours[scheme]["mlups"]:
+                    best_ours[scheme] = rep
         for name, runner in runners.items():
             t = runner.run(args.steps)
             if name not in best_peer or t[0] < best_peer[name][0]:
                 best_peer[name] = t
-    if best_ours is not None and "error" not in mine:
-        mine.update(best_ours)
+    for scheme in SCHEMES:
+        if scheme in best_ours and "error" not in mine[scheme]:
+            mine[scheme].update(best_ours[scheme])
     peers = {}
     for name, runner in runners.items():
         runner.check_finite(f"{PEER_KIND[kind]} {prec}")
         peers[name] = lbmpy_peer.summarise(cells, args.steps, *best_peer[name])
-    del solver, runners
+    del solvers, runners
     gc.collect()
     return mine, peers
 
@@ -185,7 +197,7 @@ def _mapping(shape, n_spheres, steps, reps) -> dict:
 
     centres, radii = paper_monolayer(n_spheres, shape)
     args = ours.particle_arrays(centres, radii)
-    solver = ours.make_solver(shape, "fp64")
+    solver = ours.make_solver(shape, "fp64", "pull")
     solver.set_particles(*args)  # warm-up: compilation / cache load
     times = []
     for _ in range(reps):
@@ -250,9 +262,11 @@ def run(args) -> dict:
     for prec in precisions:
         for kind in ("bgk", "psm"):
             mine, peers = _measure(kind, prec, shape, threads, args, solid)
-            entry = _our_entry(kind, prec, mine, bw["copy_gb_s"], cells)
-            entry.update(_peer_entry(kind, prec, peers, bw["copy_gb_s"], mine["mlups"]))
-            kernels.append(entry)
+            for scheme in SCHEMES:
+                entry = _our_entry(kind, scheme, prec, mine[scheme], bw["copy_gb_s"], cells)
+                entry.update(_peer_entry(kind, prec, peers, bw["copy_gb_s"],
+                                         mine[scheme]["mlups"]))
+                kernels.append(entry)
     report["kernels"] = kernels
     if not args.no_mapping:
         report["mapping"] = _mapping(args.mapping_shape, args.mapping_spheres, 2, 2)
@@ -269,31 +283,38 @@ def run(args) -> dict:
                           "best of 10, arrays of bandwidth.array_bytes each",
         "bytes_per_update": "STREAM convention like the bandwidth: 15 pdfs read + 15 written "
                             "(240 B fp64, 120 B fp32) + per-cell solid data read by the PSM "
-                            "kernel; the write-allocate is not counted on either side (ours "
-                            "avoids it with non-temporal stores when streaming_stores is true, "
-                            "the peer's ordinary stores pay it)",
+                            "kernel; the write-allocate is not counted on either side (the "
+                            "in-place scheme has none, the pull scheme avoids it with "
+                            "non-temporal stores when streaming_stores is true, the peer's "
+                            "ordinary stores pay it)",
+        "scheme": "aa: one grid, in place (AA pattern), FluidSolver's scheme on periodic "
+                  "lattices; pull: two grids, its scheme with platens (the paper's runs)",
     }
     return report
 
 
-def _our_entry(kind: str, prec: str, mine: dict, bandwidth_gb_s: float, cells: int) -> dict:
+def _our_entry(kind: str, scheme: str, prec: str, mine: dict, bandwidth_gb_s: float,
+               cells: int) -> dict:
     """Report entry of one of our kernels: MLUPS, bytes per update, roofline and its fraction.
 
-    ``streaming_stores``: whether the kernel writes ``g`` with non-temporal stores on this grid
-    (``lbm.kernels.stores.STREAM_MIN_BYTES``), i.e. without the write-allocate.
+    Named ``kind`` for the in-place scheme, ``kind_pull`` for the two-grid one.
+    ``streaming_stores``: whether the pull kernel writes ``g`` with non-temporal stores on
+    this grid (``lbm.kernels.stores.STREAM_MIN_BYTES``), i.e. without the write-allocate.
     """
     from lbm.kernels.stores import STREAM_MIN_BYTES
 
     extra = OUR_PSM_EXTRA if kind == "psm" else {}
     nbytes = population_bytes(prec, write_allocate=False) + sum(extra.values())
     roof = roofline_mlups(bandwidth_gb_s, nbytes)
-    entry = {"name": kind, "precision": prec, "mlups": mine["mlups"],
-             "mlups_wall": mine["mlups_wall"], "bytes_per_update": nbytes,
+    in_place = scheme == "aa"
+    entry = {"name": kind if in_place else f"{kind}_pull", "scheme": scheme, "precision": prec,
+             "mlups": mine["mlups"], "mlups_wall": mine["mlups_wall"], "bytes_per_update": nbytes,
              "bytes_per_update_with_write_allocate":
-                 population_bytes(prec, write_allocate=True) + sum(extra.values()),
+                 population_bytes(prec, write_allocate=not in_place) + sum(extra.values()),
              "extra_bytes_read": extra, "roofline_mlups": roof,
              "roofline_fraction": _ratio(mine["mlups"], roof),
-             "streaming_stores": bool(Q * cells * ITEMSIZE[prec] >= STREAM_MIN_BYTES),
+             "streaming_stores": bool(not in_place
+                                      and Q * cells * ITEMSIZE[prec] >= STREAM_MIN_BYTES),
              "seconds_per_step": mine["seconds_per_step"]}
     for key in ("bed", "error"):
         if key in mine:
@@ -340,11 +361,12 @@ def targets(kernels) -> list[dict]:
         out.append({"target": what, "value": value, "goal": goal,
                     "met": None if value is None else bool(value >= goal)})
 
-    psm64, bgk64 = _find(kernels, "psm", "fp64"), _find(kernels, "bgk", "fp64")
-    add("psm fp64 roofline_fraction", psm64 and psm64["roofline_fraction"], 0.60)
-    add("psm fp64 / lbmpy psm fp64", psm64 and psm64.get("peer_ratio"), 2.0)
-    add("bgk fp64 / lbmpy srt fp64", bgk64 and bgk64.get("peer_ratio"), 1.3)
-    for name in ("bgk", "psm"):
+    for suffix in ("", "_pull"):
+        psm64, bgk64 = (_find(kernels, f"{k}{suffix}", "fp64") for k in ("psm", "bgk"))
+        add(f"psm{suffix} fp64 roofline_fraction", psm64 and psm64["roofline_fraction"], 0.60)
+        add(f"psm{suffix} fp64 / lbmpy psm fp64", psm64 and psm64.get("peer_ratio"), 2.0)
+        add(f"bgk{suffix} fp64 / lbmpy srt fp64", bgk64 and bgk64.get("peer_ratio"), 1.3)
+    for name in ("bgk", "psm", "bgk_pull", "psm_pull"):
         k64, k32 = _find(kernels, name, "fp64"), _find(kernels, name, "fp32")
         speedup = _ratio(k32["mlups"], k64["mlups"]) if k64 and k32 else None
         add(f"{name} fp32 / {name} fp64", speedup, 1.8)
@@ -356,20 +378,20 @@ def format_table(report: dict) -> str:
     lines = [f"grid {report['shape']} = {report['cells'] / 1e6:.2f} M cells, "
              f"{report['threads']} threads, copy bandwidth {report['bandwidth_gb_s']:.1f} GB/s "
              f"(memcpy {report['bandwidth']['memcpy_gb_s']:.1f})",
-             f"{'kernel':6} {'prec':5} {'MLUPS':>7} {'B/upd':>6} {'roofline':>8} {'frac':>5} "
+             f"{'kernel':8} {'prec':5} {'MLUPS':>7} {'B/upd':>6} {'roofline':>8} {'frac':>5} "
              f"{'peer':>7} {'ratio':>6} {'scalar':>7} {'ratio':>6}"]
     for k in report["kernels"]:
         peer = "-" if k["peer_mlups"] is None else f"{k['peer_mlups']:.1f}"
         ratio = "-" if k["peer_ratio"] is None else f"{k['peer_ratio']:.2f}"
         if k["mlups"] is None:
-            lines.append(f"{k['name']:6} {k['precision']:5} not timed: {k.get('error')}"
+            lines.append(f"{k['name']:8} {k['precision']:5} not timed: {k.get('error')}"
                          f" (peer {peer} MLUPS)")
             continue
         scalar = k.get("peer_scalar_mlups")
         scalar = "-" if scalar is None else f"{scalar:.1f}"
         sratio = k.get("peer_scalar_ratio")
         sratio = "-" if sratio is None else f"{sratio:.2f}"
-        lines.append(f"{k['name']:6} {k['precision']:5} {k['mlups']:7.1f} "
+        lines.append(f"{k['name']:8} {k['precision']:5} {k['mlups']:7.1f} "
                      f"{k['bytes_per_update']:6d} {k['roofline_mlups']:8.1f} "
                      f"{k['roofline_fraction']:5.2f} {peer:>7} {ratio:>6} {scalar:>7} {sratio:>6}")
     if report.get("mapping"):
@@ -383,7 +405,8 @@ def format_table(report: dict) -> str:
         lines.append(f"target {t['target']:32} {value:>6} >= {t['goal']:.2f}  "
                      f"{'met' if t['met'] else ('not met' if t['met'] is False else '-')}")
     lines.append("peer = lbmpy vectorised (AVX-512) kernel; scalar = lbmpy GenericCPU kernel "
-                 "(--peer-scalar); MLUPS of the kernel call alone")
+                 "(--peer-scalar); MLUPS of the kernel call alone; bgk/psm: in place (AA), "
+                 "*_pull: two grids (the scheme with platens)")
     lines.append(f"load average start {report['machine_start']['loadavg']} "
                  f"end {report['machine_end']['loadavg']}")
     return "\n".join(lines)

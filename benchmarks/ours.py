@@ -31,12 +31,13 @@ def make_units():
     return UnitConverter.from_tau(DX_SI, NU_SI, RHO_SI, TAU)
 
 
-def make_solver(shape: tuple[int, int, int], precision: str):
-    """A periodic :class:`lbm.solver.FluidSolver` at rest on ``shape`` cells."""
+def make_solver(shape: tuple[int, int, int], precision: str, scheme: str = "auto"):
+    """A periodic :class:`lbm.solver.FluidSolver` at rest on ``shape`` cells; ``scheme`` "aa"
+    (in place, the default on a periodic box) or "pull" (two grids, the scheme with platens)."""
     from lbm.solver import FluidSolver
 
     return FluidSolver(shape=tuple(int(n) for n in shape), units=make_units(),
-                       origin=(0.0, 0.0, 0.0), precision=precision, walls=False)
+                       origin=(0.0, 0.0, 0.0), precision=precision, walls=False, scheme=scheme)
 
 
 def particle_arrays(centres_cells: np.ndarray, radii_cells: np.ndarray, seed: int = 1):

@@ -9,7 +9,7 @@ from lbm.fields import moments
 from lbm.lattice import CS2
 
 
-def check_stats(stats, step, mach_limit, f):
+def check_stats(stats, step, mach_limit, populations):
     """Raise :class:`LatticeInstability` if the per-plane statistics of a step are bad.
 
     Parameters
@@ -20,15 +20,16 @@ def check_stats(stats, step, mach_limit, f):
         Step number for the message.
     mach_limit : float
         Largest allowed ``|u| / c_s``.
-    f : (Q, nz, ny, nx)
-        Populations, used only to locate the offending cell when a check fails.
+    populations : callable
+        Returns the (Q, nz, ny, nx) populations; called only to locate the offending cell
+        when a check fails.
     """
     rmin = stats[:, 0].min()
     u2max = stats[:, 1].max()
     finite = np.isfinite(stats).all()
     if finite and rmin > 0.0 and u2max <= (mach_limit**2) * CS2:
         return
-    rho, u = moments(f, np.zeros(3))
+    rho, u = moments(populations(), np.zeros(3))
     speed2 = (u**2).sum(axis=-1)
     if not finite:
         bad = ~np.isfinite(rho) | ~np.isfinite(speed2)

@@ -66,17 +66,20 @@ def set_equilibrium(f, rho, u):
                     f[q, z, y, x] = W[q] * (r - 1.0 + r * (3.0 * eu + 4.5 * eu * eu - 1.5 * usq))
 
 
-@njit(parallel=True, cache=True, fastmath=FASTMATH)
-def add_body_force(f, force):
-    """Add a uniform body force density to post-collision populations (first-order term).
+def body_force_increments(force):
+    """(Q,) per-population increments ``3 w_i e_i . F`` of a uniform body force density ``F``
+    (3,) in lattice units: they add momentum ``F`` per cell and step, and no mass (first-order
+    forcing, used for body-force-driven channel flows)."""
+    return 3.0 * W * (E.astype(np.float64) @ np.asarray(force, dtype=np.float64))
 
-    ``f_i += 3 w_i e_i . F``: adds momentum ``F`` per cell and step, no mass. Used for
-    pressure-driven (body-force-driven) channel flows.
-    """
+
+@njit(parallel=True, cache=True, fastmath=FASTMATH)
+def add_body_force(f, increments):
+    """``f_i += increments[i]`` in every cell (:func:`body_force_increments`), post-collision."""
     nz, ny, nx = f.shape[1], f.shape[2], f.shape[3]
     for z in prange(nz):
         for q in range(Q):
-            dq = 3.0 * W[q] * (E[q, 0] * force[0] + E[q, 1] * force[1] + E[q, 2] * force[2])
+            dq = increments[q]
             if dq == 0.0:
                 continue
             for y in range(ny):

@@ -471,7 +471,7 @@ class ParallelFluid(PlatenMotion):
         rmin, u2max, bad = -glob[0], glob[1], glob[2]
         if bad == 0.0 and rmin > 0.0 and u2max <= (self.mach_limit**2) * CS2:
             return
-        check_stats(st, self.step_count, self.mach_limit, self._f)   # raises on the culprit
+        check_stats(st, self.step_count, self.mach_limit, lambda: self._f)   # raises on the culprit
         raise LatticeInstability(f"step {self.step_count}: the lattice became unstable on "
                                  f"another rank (rank {self.rank} is clean)")
 

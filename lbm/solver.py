@@ -9,6 +9,11 @@ One :meth:`FluidSolver.step`: bulk fused collide-stream (PSM where particles are
 elsewhere; Eqs. 11-24) -> platen bounce-back pass (:mod:`lbm.walls`) -> optional body
 force -> swap -> platens advance by ``velocity * dt`` (covering / uncovering cells) ->
 instability check. Forces on particles and platens are those of the last step.
+
+Two storage schemes compute the same steps (to rounding): two grids with the pull kernels
+of :mod:`lbm.kernels.bgk` / :mod:`lbm.kernels.psm` (every configuration), and one grid
+advanced in place by the AA pattern (:mod:`lbm.inplace`, fully periodic lattices only; half
+the memory, 1.5-2x faster on memory-bound grids).
 """
 
 import contextlib
@@ -18,7 +23,8 @@ import numba
 import numpy as np
 
 from lbm.diagnostics import check_stats
-from lbm.fields import add_body_force, moments, set_equilibrium
+from lbm.fields import add_body_force, body_force_increments, moments, set_equilibrium
+from lbm.inplace import InPlacePopulations
 from lbm.kernels.bgk import bgk_step
 from lbm.kernels.psm import psm_step
 from lbm.lattice import CS2, Q
@@ -84,7 +90,7 @@ def collide_stream(lattice, solids: bool, force_box, rect) -> None:
                   lattice._vels, lattice._omegas, lattice._period, lattice._acc, lattice._wacc,
                   lattice._window)
     if lattice._body_force.any():
-        add_body_force(lattice._g, lattice._body_force)
+        add_body_force(lattice._g, body_force_increments(lattice._body_force))
     lattice._f, lattice._g = lattice._g, lattice._f
 
 
@@ -110,16 +116,24 @@ class FluidSolver(PlatenMotion):
         "bgk": the paper's single relaxation time (Eq. 13). "trt": two relaxation times
         with the "magic" product ``(tau - 1/2)(tau_odd - 1/2) = 3/16``, which makes the
         bounce-back/PSM wall location independent of tau (same viscosity, Eq. 14).
+    scheme : "auto", "pull" or "aa"
+        Population storage: "pull" two grids, "aa" one grid advanced in place (fully
+        periodic lattices only, ``walls=False``); "auto" takes "aa" where it applies.
     """
 
     def __init__(self, shape, units, origin=(0.0, 0.0, 0.0), precision="fp64", walls=True,
-                 mach_limit=0.3, collision="bgk"):
+                 mach_limit=0.3, collision="bgk", scheme="auto"):
         if precision not in _PRECISIONS:
             raise ValueError(f"precision must be 'fp64' or 'fp32', got {precision!r}")
         if collision not in ("bgk", "trt"):
             raise ValueError(f"collision must be 'bgk' or 'trt', got {collision!r}")
         if walls not in _WALLS:
             raise ValueError(f"walls must be True, False, 'xy' or 'y', got {walls!r}")
+        if scheme not in ("auto", "pull", "aa"):
+            raise ValueError(f"scheme must be 'auto', 'pull' or 'aa', got {scheme!r}")
+        if scheme == "aa" and _WALLS[walls]:
+            raise ValueError("scheme 'aa' (in place) needs a fully periodic lattice, "
+                             "walls=False; use scheme 'pull' or 'auto' with platens")
         nx, ny, nz = (int(n) for n in shape)
         if min(nx, ny, nz) < 3:
             raise ValueError(f"shape {shape} must have at least 3 cells per axis")
@@ -133,8 +147,12 @@ class FluidSolver(PlatenMotion):
         tau = units.tau
         self._omega_m = 1.0 / tau if collision == "bgk" else 1.0 / (0.5 + MAGIC / (tau - 0.5))
         dtype = _PRECISIONS[precision]
-        self._f = np.zeros((Q, nz, ny, nx), dtype)
-        self._g = np.zeros_like(self._f)
+        self.scheme = ("pull" if self.walls else "aa") if scheme == "auto" else scheme
+        if self.scheme == "aa":
+            self._inplace = InPlacePopulations((nz, ny, nx), dtype)
+        else:
+            self._f = np.zeros((Q, nz, ny, nx), dtype)
+            self._g = np.zeros_like(self._f)
         self._eps = np.zeros((2, nz, ny, nx), np.float32)
         self._ids = np.full((2, nz, ny, nx), -1, np.int32)
         self._stats = np.zeros((nz, 3))
@@ -154,7 +172,13 @@ class FluidSolver(PlatenMotion):
     _keeps_books = True
 
     def _mean_density_lu(self):
-        return moments(self._f, np.zeros(3))[0].mean()
+        return moments(self._populations(), np.zeros(3))[0].mean()
+
+    def _populations(self):
+        """(Q, nz, ny, nx) shifted post-collision populations: the solver's own array in
+        the pull scheme (do not modify it), a copy in the in-place one."""
+        return self._inplace.array() if self.scheme == "aa" else self._f
+
 
     def _move_rectangle(self, new_rect, v_lu):
         move_rectangle(self._f, self._rect, new_rect, v_lu, self._strip, self._window)
@@ -190,10 +214,17 @@ class FluidSolver(PlatenMotion):
         ``density_lu`` (nz, ny, nx) or scalar, lattice units; ``velocity_si``
         (nz, ny, nx, 3) or broadcastable, m/s.
         """
-        rho = np.broadcast_to(np.asarray(density_lu, float), self._f.shape[1:])
+        nx, ny, nz = self.shape
+        rho = np.broadcast_to(np.asarray(density_lu, float), (nz, ny, nx))
         vel = np.broadcast_to(self.units.velocity_to_lu(np.asarray(velocity_si, float)),
-                              self._f.shape[1:] + (3,))
-        set_equilibrium(self._f, np.ascontiguousarray(rho), np.ascontiguousarray(vel))
+                              (nz, ny, nx, 3))
+        rho, vel = np.ascontiguousarray(rho), np.ascontiguousarray(vel)
+        if self.scheme == "pull":
+            set_equilibrium(self._f, rho, vel)
+        else:
+            f = np.empty((Q, nz, ny, nx), _PRECISIONS[self.precision])
+            set_equilibrium(f, rho, vel)
+            self._inplace.assign(f)
 
     # ---- time stepping ---------------------------------------------------------------------
     def step(self, n=1):
@@ -216,7 +247,14 @@ class FluidSolver(PlatenMotion):
                                  i1 if "x" in self.walls else nx, j0 + 1, j1])
             else:
                 fbox = np.array([0, nx, 0, ny])
-            collide_stream(self, len(self._centres) > 0, fbox, self._rect)
+            if self.scheme == "aa":
+                self._inplace.step(self.units.tau, self._omega_m, self._eps, self._ids,
+                                   self._centres, self._vels, self._omegas, self._period,
+                                   self._acc, self._stats)
+                if self._body_force.any():
+                    self._inplace.add_to_directions(body_force_increments(self._body_force))
+            else:
+                collide_stream(self, len(self._centres) > 0, fbox, self._rect)
             t1 = time.perf_counter()
             self.time_split["kernel"] += t1 - t0
             self._particle_force = self._acc.sum(axis=0)
@@ -224,7 +262,7 @@ class FluidSolver(PlatenMotion):
                 self._book_wall_step(self._wacc.sum(axis=0))
             self.time_split["forces"] += time.perf_counter() - t1
             self.step_count += 1
-            check_stats(self._stats, self.step_count, self.mach_limit, self._f)
+            check_stats(self._stats, self.step_count, self.mach_limit, self._populations)
 
     # ---- results --------------------------------------------------------------------------
     def particle_forces_si(self):
@@ -255,11 +293,11 @@ class FluidSolver(PlatenMotion):
 
     def density_lu(self):
         """(nz, ny, nx) lattice density (reference 1)."""
-        return moments(self._f, self._body_force)[0]
+        return moments(self._populations(), self._body_force)[0]
 
     def velocity_si(self):
         """(nz, ny, nx, 3) fluid velocity, m/s."""
-        return self.units.velocity_to_si(moments(self._f, self._body_force)[1])
+        return self.units.velocity_to_si(moments(self._populations(), self._body_force)[1])
 
     def pressure_si(self):
         """(nz, ny, nx) pressure relative to the reference density, Pa."""
@@ -276,7 +314,7 @@ class FluidSolver(PlatenMotion):
 
     def fluid_momentum_lu(self):
         """(3,) lattice momentum of the fluid cells inside the platens."""
-        rho, u = moments(self._f, self._body_force)
+        rho, u = moments(self._populations(), self._body_force)
         s = self.fluid_cells()
         return (rho[s][..., None] * u[s]).sum(axis=(0, 1, 2))
 
@@ -295,21 +333,33 @@ class FluidSolver(PlatenMotion):
         return self._eps.astype(np.float64).sum(axis=0)
 
     # ---- checkpoint -----------------------------------------------------------------------
-    _STATE_KEYS = ("_f", "_eps", "_ids", "_centres", "_vels", "_omegas", "_radii", "_rect",
+    _STATE_KEYS = ("_eps", "_ids", "_centres", "_vels", "_omegas", "_radii", "_rect",
                    "_strip", "_platen_lu", "_platen_v_lu", "_body_force", "_particle_force",
                    "_platen_force")
 
     def state(self):
-        """Checkpoint: dict of numpy arrays; :meth:`load_state` continues bit-identically."""
+        """Checkpoint: dict of numpy arrays; :meth:`load_state` continues bit-identically.
+
+        ``f`` is the (Q, nz, ny, nx) post-collision populations in either scheme;
+        ``f_streamed`` says where an in-place run stood in its pair of steps.
+        """
         d = {k.lstrip("_"): np.array(getattr(self, k), copy=True) for k in self._STATE_KEYS}
+        d["f"] = np.array(self._populations(), copy=True)
+        d["f_streamed"] = np.array(self.scheme == "aa" and self._inplace.streamed)
         d["step_count"] = np.array(self.step_count)
         return d
 
     def load_state(self, d):
-        """Restore a :meth:`state` dict (same shape and precision)."""
-        if d["f"].shape != self._f.shape or d["f"].dtype != self._f.dtype:
+        """Restore a :meth:`state` dict (same shape and precision, either scheme)."""
+        nx, ny, nz = self.shape
+        dtype = _PRECISIONS[self.precision]
+        if d["f"].shape != (Q, nz, ny, nx) or d["f"].dtype != dtype:
             raise ValueError(f"state populations {d['f'].shape} {d['f'].dtype} do not match "
-                             f"this solver {self._f.shape} {self._f.dtype}")
+                             f"this solver {(Q, nz, ny, nx)} {np.dtype(dtype)}")
+        if self.scheme == "aa":
+            self._inplace.assign(d["f"], streamed=bool(d.get("f_streamed", False)))
+        else:
+            self._f[...] = d["f"]
         for k in self._STATE_KEYS:
             setattr(self, k, np.array(d[k.lstrip("_")], copy=True))
         self._acc = np.zeros((self._force_chunks(), len(self._centres), 6))

@@ -27,11 +27,12 @@ def test_bench_lbm_json_has_the_report_keys(capsys):
     assert TOP_KEYS <= report.keys()
     assert report["shape"] == [16, 16, 16] and report["cells"] == 16**3
     names = {(k["name"], k["precision"]) for k in report["kernels"]}
-    assert names == {("bgk", "fp64"), ("psm", "fp64")}
+    assert names == {("bgk", "fp64"), ("psm", "fp64"), ("bgk_pull", "fp64"), ("psm_pull", "fp64")}
     for k in report["kernels"]:
         assert KERNEL_KEYS <= k.keys()
+        assert k["scheme"] == ("pull" if k["name"].endswith("_pull") else "aa")
         assert k["bytes_per_update"] == {"fp64": 240, "fp32": 120}[k["precision"]] + (
-            16 if k["name"] == "psm" else 0)
+            16 if k["name"].startswith("psm") else 0)
 
 
 COUPLED_RUN_KEYS = {"ranks", "seconds_per_step", "lbm_steps_per_s", "step_time_split",

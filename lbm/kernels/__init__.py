@@ -17,3 +17,19 @@ OPT = {"fastmath": FASTMATH, "error_model": "numpy"}
 #: counting, whose increfs/decrefs of the array arguments at every call are atomic
 #: instructions, and each one waits for the pending non-temporal stores (lbm.kernels.stores)
 ROW = {**OPT, "_nrt": False}
+
+
+def _declare_noalias_option():
+    """Let ``@njit(noalias=True)`` reach numba's compiler flag of that name (which declares
+    every pointer argument of the function ``noalias``; numba sets it for its own ``prange``
+    gufuncs but has no decorator option for it)."""
+    from numba.core import cpu, options
+
+    if not hasattr(cpu.CPUTargetOptions, "noalias"):
+        cpu.CPUTargetOptions.noalias = options.TargetOptions.Mapping("noalias")
+
+
+_declare_noalias_option()
+#: options of row functions whose array arguments never overlap (:mod:`lbm.kernels.inplace`):
+#: LLVM may then vectorise loads and stores to different arrays without run-time checks
+NOALIAS = {**ROW, "noalias": True}

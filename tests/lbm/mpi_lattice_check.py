@@ -123,7 +123,8 @@ def run_case(comm, name, shape, steps, dims, precision, collision, spheres, gene
     par.set_equilibrium(rho, vel)
     ser = None
     if rank == 0:
-        ser = FluidSolver(shape, UNITS, precision=precision, collision=collision, walls=False)
+        ser = FluidSolver(shape, UNITS, precision=precision, collision=collision, walls=False,
+                          scheme="pull")   # the scheme ParallelFluid runs
         ser.set_equilibrium(rho, vel)
     if spheres:
         p = particles(shape, generic)
@@ -144,7 +145,7 @@ def run_case(comm, name, shape, steps, dims, precision, collision, spheres, gene
     out = None
     if rank == 0:
         ser.step(steps)
-        f_ser = ser._f
+        f_ser = ser._populations()
         diff = np.abs(f_par.astype(np.float64) - f_ser.astype(np.float64))
         out = {"case": name, "ranks": comm.Get_size(), "dims": list(par.dims),
                "shape": list(shape), "steps": steps, "precision": precision,

@@ -64,7 +64,8 @@ def warm_numba_cache():
     units = UnitConverter.from_tau(dx=2.0**-20, nu=1.0e-6, rho=1000.0, tau=0.8)
     for prec, coll, spheres in (("fp64", "bgk", False), ("fp64", "bgk", True),
                                 ("fp32", "trt", True)):
-        s = FluidSolver((8, 8, 4), units, precision=prec, collision=coll, walls=False)
+        s = FluidSolver((8, 8, 4), units, precision=prec, collision=coll, walls=False,
+                        scheme="pull")    # the kernels of ParallelFluid
         s.set_equilibrium(np.ones((4, 8, 8)), np.zeros((4, 8, 8, 3)))
         if spheres:
             s.set_particles([[4 * units.dx] * 3], [[0.0] * 3], [[0.0] * 3], [2 * units.dx])

@@ -57,7 +57,9 @@ def test_checkpoint_restart_continues_bit_identically(precision):
 def test_instability_names_step_cell_cause_and_fix():
     s = FluidSolver((8, 8, 4), UNITS, walls=False)
     s.set_equilibrium(1.0, np.zeros((4, 8, 8, 3)))
-    s._f[3, 2, 5, 6] = np.nan                      # corrupt one population
+    corrupt = s.state()
+    corrupt["f"][3, 2, 5, 6] = np.nan              # corrupt one population
+    s.load_state(corrupt)
     with pytest.raises(LatticeInstability, match=r"step 1: NaN.*cell \(z, y, x\)=.*reduce"):
         s.step(1)
 

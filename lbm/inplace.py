@@ -1,0 +1,75 @@
+"""One-grid population storage advanced in place by the AA pattern (:mod:`lbm.kernels.inplace`).
+
+Used by :class:`lbm.solver.FluidSolver` on fully periodic lattices. Everything outside the
+kernel sees the populations as the two-grid solver keeps them (``(Q, nz, ny, nx)``, the
+post-collision populations of each cell, not yet streamed): :meth:`InPlacePopulations.array`
+rebuilds that array from the stored state, :meth:`InPlacePopulations.assign` stores one.
+"""
+
+import numpy as np
+
+from lbm.kernels.inplace import direction_stride, inplace_step
+from lbm.lattice import OPP, E, Q
+
+
+class InPlacePopulations:
+    """Shifted populations of a periodic ``(nz, ny, nx)`` lattice in one padded buffer.
+
+    ``streamed`` is False after an even step (and after :meth:`assign`): direction array
+    ``OPP[q]`` holds ``C_q(x)`` at ``x``; True after an odd step: direction array ``q`` holds
+    ``C_q(x)`` at ``x + e_q`` (notation of :mod:`lbm.kernels.inplace`).
+    """
+
+    def __init__(self, shape_zyx, dtype):
+        self.shape = tuple(int(n) for n in shape_zyx)
+        self.cells = int(np.prod(self.shape))
+        self.stride = direction_stride(self.cells, np.dtype(dtype).itemsize)
+        self.buf = np.zeros(Q * self.stride, dtype)
+        self.streamed = False
+
+    @property
+    def dtype(self):
+        return self.buf.dtype
+
+    def _direction(self, r):
+        """Direction array ``r`` as a (nz, ny, nx) view."""
+        return self.buf[r * self.stride:r * self.stride + self.cells].reshape(self.shape)
+
+    def array(self):
+        """The post-collision populations ``C`` as a new ``(Q, nz, ny, nx)`` array."""
+        out = np.empty((Q,) + self.shape, self.dtype)
+        for q in range(Q):
+            if self.streamed:   # C_q(x) sits at x + e_q
+                out[q] = np.roll(self._direction(q), shift=(-E[q, 2], -E[q, 1], -E[q, 0]),
+                                 axis=(0, 1, 2))
+            else:
+                out[q] = self._direction(OPP[q])
+        return out
+
+    def assign(self, f, streamed=False):
+        """Store the ``(Q, nz, ny, nx)`` post-collision populations ``f``, in the swapped
+        layout, or in the streamed one (what :meth:`array` read it from) with ``streamed``."""
+        f = np.asarray(f)
+        if f.shape != (Q,) + self.shape:
+            raise ValueError(f"populations of shape {f.shape}, expected {(Q,) + self.shape}")
+        for q in range(Q):
+            if streamed:
+                self._direction(q)[...] = np.roll(f[q], shift=(E[q, 2], E[q, 1], E[q, 0]),
+                                                  axis=(0, 1, 2))
+            else:
+                self._direction(OPP[q])[...] = f[q]
+        self.streamed = bool(streamed)
+
+    def add_to_directions(self, increments):
+        """Add ``increments[q]`` to population ``q`` of every cell (a uniform body force)."""
+        for q in range(Q):
+            if increments[q] != 0.0:
+                self._direction(q if self.streamed else OPP[q])[...] += increments[q]
+
+    def step(self, tau, omega_m, eps, ids, centres, vels, omegas, period, acc, stats):
+        """One time step (:func:`lbm.kernels.inplace.inplace_step`); PSM where ``eps`` covers
+        cells when there are particles (``centres`` not empty), else BGK."""
+        nz, ny, nx = self.shape
+        inplace_step(self.buf, self.stride, nz, ny, nx, not self.streamed, tau, omega_m,
+                     len(centres) > 0, eps, ids, centres, vels, omegas, period, acc, stats)
+        self.streamed = not self.streamed

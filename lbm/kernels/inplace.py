@@ -1,0 +1,273 @@
+"""In-place collide-and-stream with the AA pattern (Bailey et al. 2009), fully periodic lattices.
+
+One population array instead of two. Two kinds of step alternate; with ``C_q(x)`` the
+post-collision population ``q`` of cell ``x`` (what the two-grid pull kernels of
+:mod:`lbm.kernels.bgk` / :mod:`lbm.kernels.psm` leave in ``g``):
+
+* **odd** step: the stored state is *swapped*, ``F[OPP q](x) = C_q(x)``. Cell ``x`` reads its
+  incoming ``q`` from ``F[OPP q](x - e_q)``, collides, and writes its outgoing ``q`` to
+  ``F[q](x + e_q)``: the state becomes *streamed*, ``F[q](x + e_q) = C'_q(x)``.
+* **even** step: cell ``x`` reads its incoming ``q`` from ``F[q](x)`` (already streamed),
+  collides, and writes its outgoing ``q`` to ``F[OPP q](x)``: swapped again.
+
+In both, direction array ``r`` is read and written at the same index ``x + e_r`` (odd) or
+``x`` (even) by one cell only, so a step is race-free in any order and needs no second grid:
+240 B per fp64 update with ordinary stores (no write-allocate, half the memory).
+
+The per-direction arrays are slices of one flat buffer whose stride is padded
+(:func:`direction_stride`): with strides a multiple of 4 KiB the stores of one direction
+and the loads of the next share their low address bits and the core stalls on false
+store-to-load dependences (4K aliasing; measured 1.3-1.6x slower without the pad).
+
+Vectorisation: the cell loops (:func:`_cells`) are compiled with ``noalias`` array arguments
+(:data:`lbm.kernels.NOALIAS`); the 15 direction arrays are disjoint slices, so that is true,
+and LLVM vectorises the loads and stores of different arrays without run-time overlap
+checks. The two end cells of a row in an odd step, whose x index wraps, are segments of
+their own through the same call (each call site of a row function adds compile time).
+"""
+
+import numpy as np
+from numba import njit, prange, uint64
+
+from lbm.kernels import NOALIAS, OPT
+from lbm.kernels.intrinsics import typed
+from lbm.kernels.rows import (
+    EX,
+    EY,
+    EZ,
+    NROW,
+    R_B1,
+    R_B2,
+    R_BT,
+    R_RHO,
+    R_U2,
+    R_UX,
+    R_UY,
+    R_UZ,
+    R_V1,
+    R_V2,
+    S,
+    _bgk15,
+    _psm15,
+    block_has_solid,
+    force_block,
+    solid_block,
+    stats_block,
+)
+
+#: padding (bytes) added to each direction's stride, see the module notes; 9 lines
+DIRECTION_PAD_BYTES = 576
+
+
+def direction_stride(cells: int, itemsize: int) -> int:
+    """Elements between the starts of two direction arrays: ``cells`` rounded up to whole
+    64-byte lines plus :data:`DIRECTION_PAD_BYTES`."""
+    line = 64 // itemsize
+    return -(-cells // line) * line + DIRECTION_PAD_BYTES // itemsize
+
+
+@njit(inline="always", **OPT)
+def directions(buf, stride, cells):
+    """The 15 direction arrays ``buf[q * stride : q * stride + cells]`` as a tuple."""
+    s = stride
+    n = cells
+    return (buf[0:n], buf[s:s + n], buf[2 * s:2 * s + n], buf[3 * s:3 * s + n],
+            buf[4 * s:4 * s + n], buf[5 * s:5 * s + n], buf[6 * s:6 * s + n],
+            buf[7 * s:7 * s + n], buf[8 * s:8 * s + n], buf[9 * s:9 * s + n],
+            buf[10 * s:10 * s + n], buf[11 * s:11 * s + n], buf[12 * s:12 * s + n],
+            buf[13 * s:13 * s + n], buf[14 * s:14 * s + n])
+
+
+@njit(inline="always", **OPT)
+def _load(fs, lo, i):
+    """``fs[q][lo[q] + i]`` for every q (``lo`` a 15-tuple of offsets)."""
+    return (fs[0][uint64(lo[0] + i)], fs[1][uint64(lo[1] + i)], fs[2][uint64(lo[2] + i)],
+            fs[3][uint64(lo[3] + i)], fs[4][uint64(lo[4] + i)], fs[5][uint64(lo[5] + i)],
+            fs[6][uint64(lo[6] + i)], fs[7][uint64(lo[7] + i)], fs[8][uint64(lo[8] + i)],
+            fs[9][uint64(lo[9] + i)], fs[10][uint64(lo[10] + i)], fs[11][uint64(lo[11] + i)],
+            fs[12][uint64(lo[12] + i)], fs[13][uint64(lo[13] + i)], fs[14][uint64(lo[14] + i)])
+
+
+@njit(inline="always", **OPT)
+def _store(fs, lo, i, v):
+    """``fs[q][lo[q] + i] = v[q]`` for every q."""
+    fs[0][uint64(lo[0] + i)] = v[0]
+    fs[1][uint64(lo[1] + i)] = v[1]
+    fs[2][uint64(lo[2] + i)] = v[2]
+    fs[3][uint64(lo[3] + i)] = v[3]
+    fs[4][uint64(lo[4] + i)] = v[4]
+    fs[5][uint64(lo[5] + i)] = v[5]
+    fs[6][uint64(lo[6] + i)] = v[6]
+    fs[7][uint64(lo[7] + i)] = v[7]
+    fs[8][uint64(lo[8] + i)] = v[8]
+    fs[9][uint64(lo[9] + i)] = v[9]
+    fs[10][uint64(lo[10] + i)] = v[10]
+    fs[11][uint64(lo[11] + i)] = v[11]
+    fs[12][uint64(lo[12] + i)] = v[12]
+    fs[13][uint64(lo[13] + i)] = v[13]
+    fs[14][uint64(lo[14] + i)] = v[14]
+
+
+@njit(inline="always", **OPT)
+def _opposite(v):
+    """The first 15 entries of ``v`` with each direction swapped for its opposite (``OPP``)."""
+    return (v[0], v[2], v[1], v[4], v[3], v[6], v[5], v[14], v[13], v[12], v[11], v[10], v[9],
+            v[8], v[7])
+
+
+@njit(inline="always", **OPT)
+def _moments_out(ob, i, r):
+    """Column ``i`` of the moment rows of ``ob`` from a cell function's result ``r``."""
+    ob[uint64(R_RHO * S + i)] = r[15]
+    ob[uint64(R_UX * S + i)] = r[16]
+    ob[uint64(R_UY * S + i)] = r[17]
+    ob[uint64(R_UZ * S + i)] = r[18]
+    ob[uint64(R_U2 * S + i)] = r[19]
+    return r
+
+
+@njit(inline="always", **OPT)
+def _bgk(v, om, omm, ob, i):
+    """BGK/TRT collision (Eq. 13) of one cell from its 15 incoming populations ``v``."""
+    return _moments_out(ob, i, _bgk15(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8],
+                                      v[9], v[10], v[11], v[12], v[13], v[14], om, omm))
+
+
+@njit(inline="always", **OPT)
+def _psm(v, om, omm, ob, i):
+    """Two-solid PSM collision (Eqs. 20-22) of one cell, solid data from column ``i`` of
+    ``ob`` (:func:`lbm.kernels.rows.solid_block`)."""
+    return _moments_out(ob, i, _psm15(
+        v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12], v[13],
+        v[14], om, omm, ob[uint64(R_BT * S + i)], ob[uint64(R_B1 * S + i)],
+        ob[uint64(R_B2 * S + i)], ob[uint64(R_V1 * S + i)], ob[uint64((R_V1 + 1) * S + i)],
+        ob[uint64((R_V1 + 2) * S + i)], ob[uint64(R_V2 * S + i)],
+        ob[uint64((R_V2 + 1) * S + i)], ob[uint64((R_V2 + 2) * S + i)]))
+
+
+@njit(**NOALIAS)
+def _cells(fs, lo, i0, i1, ob, om, omm, odd, psm):
+    """Cells ``i0 <= i < i1`` of a row block: direction array r at ``lo[r] + i`` (see the
+    module notes for what it holds in an odd and an even step). The moments go to ``ob``."""
+    if odd and psm:
+        for i in range(i0, i1):
+            _store(fs, lo, i, _psm(_opposite(_load(fs, lo, i)), om, omm, ob, i))
+    elif odd:
+        for i in range(i0, i1):
+            _store(fs, lo, i, _bgk(_opposite(_load(fs, lo, i)), om, omm, ob, i))
+    elif psm:
+        for i in range(i0, i1):
+            _store(fs, lo, i, _opposite(_psm(_load(fs, lo, i), om, omm, ob, i)))
+    else:
+        for i in range(i0, i1):
+            _store(fs, lo, i, _opposite(_bgk(_load(fs, lo, i), om, omm, ob, i)))
+
+
+@njit(inline="always", **OPT)
+def _slot(z, y, x, r, nz, ny, nx):
+    """Index of ``(z, y, x) + e_r`` (periodic) minus ``x``."""
+    zs = z + EZ[r]
+    zs = nz - 1 if zs < 0 else (0 if zs == nz else zs)
+    ys = y + EY[r]
+    ys = ny - 1 if ys < 0 else (0 if ys == ny else ys)
+    xs = x + EX[r]
+    xs = nx - 1 if xs < 0 else (0 if xs == nx else xs)
+    return (zs * ny + ys) * nx + xs - x
+
+
+@njit(inline="always", **OPT)
+def _offsets(z, y, x, nz, ny, nx, odd):
+    """15-tuple: index of cell ``(z, y, x)``'s slot in each direction array, minus ``x``.
+
+    Even step: the cell itself. Odd step: ``x + e_r`` in direction array r, periodic.
+    """
+    if not odd:
+        c = (z * ny + y) * nx
+        return (c, c, c, c, c, c, c, c, c, c, c, c, c, c, c)
+    return (_slot(z, y, x, 0, nz, ny, nx), _slot(z, y, x, 1, nz, ny, nx),
+            _slot(z, y, x, 2, nz, ny, nx), _slot(z, y, x, 3, nz, ny, nx),
+            _slot(z, y, x, 4, nz, ny, nx), _slot(z, y, x, 5, nz, ny, nx),
+            _slot(z, y, x, 6, nz, ny, nx), _slot(z, y, x, 7, nz, ny, nx),
+            _slot(z, y, x, 8, nz, ny, nx), _slot(z, y, x, 9, nz, ny, nx),
+            _slot(z, y, x, 10, nz, ny, nx), _slot(z, y, x, 11, nz, ny, nx),
+            _slot(z, y, x, 12, nz, ny, nx), _slot(z, y, x, 13, nz, ny, nx),
+            _slot(z, y, x, 14, nz, ny, nx))
+
+
+@njit(inline="always", **OPT)
+def _shift(lo, d):
+    """``lo[q] + d`` for every q."""
+    return (lo[0] + d, lo[1] + d, lo[2] + d, lo[3] + d, lo[4] + d, lo[5] + d, lo[6] + d,
+            lo[7] + d, lo[8] + d, lo[9] + d, lo[10] + d, lo[11] + d, lo[12] + d, lo[13] + d,
+            lo[14] + d)
+
+
+@njit(parallel=True, cache=True, **OPT)
+def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, centres, vels,
+                 omegas, period, acc, stats):
+    """One AA step (odd or even, see the module notes) on a fully periodic lattice.
+
+    Parameters
+    ----------
+    buf : (Q * stride,) float64 or float32
+        The populations (shifted, ``f_i - w_i``), direction q at ``buf[q * stride:]``.
+    stride : int
+        :func:`direction_stride` of ``nz * ny * nx`` cells.
+    odd : bool
+        Which of the two steps.
+    tau, omega_m : float
+        Relaxation time and odd-moment rate (``1/tau`` for BGK).
+    psm : bool
+        Whether there are particles: row blocks with covered cells take the two-solid PSM
+        collision and add Eqs. (23)-(24) to ``acc``; the others plain BGK.
+    eps, ids, centres, vels, omegas, period, acc, stats
+        As in :func:`lbm.kernels.psm.psm_step` (forces from every cell; ``acc`` is zeroed).
+    """
+    vol = nz * ny * nx
+    fs = directions(buf, stride, vol)
+    omega = 1.0 / tau
+    om = typed(omega, buf)
+    omm = typed(omega_m, buf)
+    tm = tau - 0.5
+    iperiod = np.zeros(3)
+    for a in range(3):
+        if period[a] > 0.0:
+            iperiod[a] = 1.0 / period[a]
+    epsf = eps.reshape(-1)
+    idsf = ids.reshape(-1)
+    acc[:] = 0.0
+    nchunk = acc.shape[0]
+    for c in prange(nchunk):
+        ob = np.empty(NROW * S, buf.dtype)
+        for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
+            st = stats[z]
+            st[0] = np.inf
+            st[1] = 0.0
+            st[2] = 0.0
+            for y in range(ny):
+                row = _offsets(z, y, 1, nz, ny, nx, odd)
+                for xb in range(0, nx, S):
+                    n = min(S, nx - xb)
+                    e0 = (z * ny + y) * nx + xb
+                    solid = psm and block_has_solid(epsf, e0, vol, n)
+                    if solid:
+                        solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas,
+                                    period, iperiod, ob)
+                    # odd steps: the end cells of the row, whose x neighbours wrap, are
+                    # segments of their own (one call site: one inlined copy of the loops)
+                    lo = 1 if odd and xb == 0 else 0
+                    hi = n - 1 if odd and xb + n == nx else n
+                    for seg in range(3):
+                        if seg == 0:
+                            i0, i1, offs = lo, hi, row
+                        else:
+                            x = 0 if seg == 1 else nx - 1
+                            i0 = x - xb
+                            i1 = i0 + 1 if (xb <= x < xb + n and not lo <= i0 < hi) else i0
+                            offs = _offsets(z, y, x, nz, ny, nx, odd)
+                        if i1 > i0:
+                            _cells(fs, _shift(offs, xb), i0, i1, ob, om, omm, odd, solid)
+                    if solid:
+                        force_block(ob, idsf, e0, vol, 0, n, xb, y, z, centres, period,
+                                    iperiod, acc, c)
+                    stats_block(ob, n, st)

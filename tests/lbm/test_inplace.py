@@ -1,0 +1,85 @@
+"""The in-place (AA pattern) scheme against the two-grid pull scheme it replaces on periodic
+lattices: same steps to rounding, exact layout round trips, bit-identical restarts."""
+
+import numpy as np
+import pytest
+
+from lbm.inplace import InPlacePopulations
+from lbm.lattice import Q
+from lbm.solver import FluidSolver
+from lbm.units import UnitConverter
+
+UNITS = UnitConverter.from_tau(dx=0.123e-6, nu=1.12e-6, rho=1000.0, tau=0.8)
+DX = UNITS.dx
+# 1100 cells along x: more than one row block (lbm.kernels.rows.S) per row
+SHAPE = (1100, 5, 4)
+#: largest |difference| allowed between the schemes, relative to max |f|: a few roundings of
+#: the storage type (the two schemes compile the same cell code into different loops)
+ROUNDING = {"fp64": 1e-13, "fp32": 1e-5}
+
+
+def _periodic(scheme, precision, spheres=True):
+    rng = np.random.default_rng(7)
+    s = FluidSolver(SHAPE, UNITS, walls=False, precision=precision, scheme=scheme,
+                    collision="trt" if precision == "fp32" else "bgk")
+    nx, ny, nz = SHAPE
+    rho = 1.0 + 1e-3 * rng.standard_normal((nz, ny, nx))
+    vel = UNITS.velocity_to_si(1e-3 * rng.standard_normal((nz, ny, nx, 3)))
+    s.set_equilibrium(rho, vel)
+    if spheres:
+        centres = np.array([[3.2, 2.1, 1.7], [550.0, 3.9, 2.2], [1098.6, 0.4, 3.5]])
+        s.set_particles(centres * DX, UNITS.velocity_to_si(1e-3 * rng.standard_normal((3, 3))),
+                        UNITS.angular_velocity_to_si(1e-3 * rng.standard_normal((3, 3))),
+                        np.array([2.4, 2.0, 1.6]) * DX)
+    s.set_body_force(UNITS.force_to_si(np.array([2e-6, -1e-6, 5e-7])) / DX**3)
+    return s
+
+
+@pytest.mark.parametrize("precision", ["fp64", "fp32"])
+@pytest.mark.parametrize("spheres", [False, True])
+def test_in_place_steps_equal_the_pull_steps(precision, spheres):
+    aa, pull = (_periodic(scheme, precision, spheres) for scheme in ("aa", "pull"))
+    assert aa.scheme == "aa" and pull.scheme == "pull"
+    for steps in (1, 2, 2):     # odd and even step counts
+        aa.step(steps)
+        pull.step(steps)
+        f_aa, f_pull = aa.state()["f"], pull.state()["f"]
+        scale = np.abs(f_pull).max()
+        assert np.abs(f_aa.astype(np.float64) - f_pull).max() <= ROUNDING[precision] * scale
+        if spheres:
+            fa, fp = aa.particle_forces_si(), pull.particle_forces_si()
+            assert np.abs(fa - fp).max() <= 1e3 * ROUNDING[precision] * np.abs(fp).max()
+        np.testing.assert_allclose(aa.fluid_momentum_lu(), pull.fluid_momentum_lu(),
+                                   rtol=0, atol=1e3 * ROUNDING[precision])
+
+
+@pytest.mark.parametrize("streamed", [False, True])
+def test_layouts_round_trip_exactly(streamed):
+    rng = np.random.default_rng(1)
+    store = InPlacePopulations((3, 4, 5), np.float64)
+    f = rng.standard_normal((Q, 3, 4, 5))
+    store.assign(f, streamed=streamed)
+    assert store.streamed is streamed
+    np.testing.assert_array_equal(store.array(), f)
+
+
+def test_in_place_restart_continues_bit_identically_after_an_odd_step():
+    a = _periodic("aa", "fp64")
+    a.step(3)
+    saved = a.state()
+    assert bool(saved["f_streamed"])
+    a.step(4)
+    b = _periodic("aa", "fp64")
+    b.load_state(saved)
+    b.step(4)
+    np.testing.assert_array_equal(a.state()["f"], b.state()["f"])
+    np.testing.assert_array_equal(a.particle_forces_si(), b.particle_forces_si())
+
+
+def test_in_place_scheme_needs_a_periodic_lattice():
+    assert FluidSolver((8, 8, 4), UNITS).scheme == "pull"
+    assert FluidSolver((8, 8, 4), UNITS, walls=False).scheme == "aa"
+    with pytest.raises(ValueError, match="fully periodic"):
+        FluidSolver((8, 8, 4), UNITS, walls=True, scheme="aa")
+    with pytest.raises(ValueError, match="scheme"):
+        FluidSolver((8, 8, 4), UNITS, walls=False, scheme="esoteric")
