@@ -31,7 +31,7 @@ import numpy as np
 from benchmarks import lbmpy_peer, ours
 from benchmarks.bandwidth import measure_bandwidth
 from benchmarks.packing import fcc_bed, paper_monolayer, solid_indicator
-from benchmarks.roofline import ITEMSIZE, Q, population_bytes, roofline_mlups
+from benchmarks.roofline import ITEMSIZE, Q, dram_fraction, population_bytes, roofline_mlups
 
 DEFAULT_SIDE = 208  # 9.0 M cells: 2.16 GB of fp64 / 1.08 GB of fp32 populations (two grids)
 PEER_KIND = {"bgk": "srt", "psm": "psm"}
@@ -287,6 +287,8 @@ def run(args) -> dict:
                             "in-place scheme has none, the pull scheme avoids it with "
                             "non-temporal stores when streaming_stores is true, the peer's "
                             "ordinary stores pay it)",
+        "dram_fraction": "mlups x dram_bytes_per_update (write-allocate included where paid) / "
+                         "(1.5 x bandwidth_gb_s, the copy's traffic with its write-allocate)",
         "scheme": "aa: one grid, in place (AA pattern), FluidSolver's scheme on periodic "
                   "lattices; pull: two grids, its scheme with platens (the paper's runs)",
     }
@@ -307,14 +309,17 @@ def _our_entry(kind: str, scheme: str, prec: str, mine: dict, bandwidth_gb_s: fl
     nbytes = population_bytes(prec, write_allocate=False) + sum(extra.values())
     roof = roofline_mlups(bandwidth_gb_s, nbytes)
     in_place = scheme == "aa"
+    streaming = not in_place and Q * cells * ITEMSIZE[prec] >= STREAM_MIN_BYTES
+    dram_bytes = population_bytes(prec, write_allocate=not (in_place or streaming)) + sum(
+        extra.values())
     entry = {"name": kind if in_place else f"{kind}_pull", "scheme": scheme, "precision": prec,
              "mlups": mine["mlups"], "mlups_wall": mine["mlups_wall"], "bytes_per_update": nbytes,
              "bytes_per_update_with_write_allocate":
                  population_bytes(prec, write_allocate=not in_place) + sum(extra.values()),
              "extra_bytes_read": extra, "roofline_mlups": roof,
              "roofline_fraction": _ratio(mine["mlups"], roof),
-             "streaming_stores": bool(not in_place
-                                      and Q * cells * ITEMSIZE[prec] >= STREAM_MIN_BYTES),
+             "streaming_stores": bool(streaming), "dram_bytes_per_update": dram_bytes,
+             "dram_fraction": dram_fraction(mine["mlups"], dram_bytes, bandwidth_gb_s),
              "seconds_per_step": mine["seconds_per_step"]}
     for key in ("bed", "error"):
         if key in mine:
@@ -334,7 +339,10 @@ def _peer_entry(kind: str, prec: str, peers: dict, bandwidth_gb_s: float, our_ml
            "peer_ratio": _ratio(our_mlups, res["mlups"]),
            "peer_mlups_with_ghost_copy": res["mlups_with_ghost_copy"],
            "peer_bytes_per_update": nbytes,
-           "peer_roofline_fraction": res["mlups"] / roofline_mlups(bandwidth_gb_s, nbytes)}
+           "peer_roofline_fraction": res["mlups"] / roofline_mlups(bandwidth_gb_s, nbytes),
+           "peer_dram_fraction": dram_fraction(
+               res["mlups"], population_bytes(prec, write_allocate=True) + sum(extra.values()),
+               bandwidth_gb_s)}
     if "peer_scalar" in peers:
         out["peer_scalar_mlups"] = peers["peer_scalar"]["mlups"]
         out["peer_scalar_ratio"] = _ratio(our_mlups, peers["peer_scalar"]["mlups"])
@@ -379,6 +387,7 @@ def format_table(report: dict) -> str:
              f"{report['threads']} threads, copy bandwidth {report['bandwidth_gb_s']:.1f} GB/s "
              f"(memcpy {report['bandwidth']['memcpy_gb_s']:.1f})",
              f"{'kernel':8} {'prec':5} {'MLUPS':>7} {'B/upd':>6} {'roofline':>8} {'frac':>5} "
+             f"{'dram':>5} "
              f"{'peer':>7} {'ratio':>6} {'scalar':>7} {'ratio':>6}"]
     for k in report["kernels"]:
         peer = "-" if k["peer_mlups"] is None else f"{k['peer_mlups']:.1f}"
@@ -393,7 +402,8 @@ def format_table(report: dict) -> str:
         sratio = "-" if sratio is None else f"{sratio:.2f}"
         lines.append(f"{k['name']:8} {k['precision']:5} {k['mlups']:7.1f} "
                      f"{k['bytes_per_update']:6d} {k['roofline_mlups']:8.1f} "
-                     f"{k['roofline_fraction']:5.2f} {peer:>7} {ratio:>6} {scalar:>7} {sratio:>6}")
+                     f"{k['roofline_fraction']:5.2f} {k['dram_fraction']:5.2f} {peer:>7} {ratio:>6} "
+                     f"{scalar:>7} {sratio:>6}")
     if report.get("mapping"):
         m = report["mapping"]
         frac = m["mapping_fraction_of_step"]
@@ -406,7 +416,8 @@ def format_table(report: dict) -> str:
                      f"{'met' if t['met'] else ('not met' if t['met'] is False else '-')}")
     lines.append("peer = lbmpy vectorised (AVX-512) kernel; scalar = lbmpy GenericCPU kernel "
                  "(--peer-scalar); MLUPS of the kernel call alone; bgk/psm: in place (AA), "
-                 "*_pull: two grids (the scheme with platens)")
+                 "*_pull: two grids (the scheme with platens); dram = fraction of the copy's "
+                 "DRAM traffic, write-allocates included on both sides")
     lines.append(f"load average start {report['machine_start']['loadavg']} "
                  f"end {report['machine_end']['loadavg']}")
     return "\n".join(lines)

@@ -22,6 +22,10 @@ consistent for two-grid kernels. An in-place (AA-pattern / esoteric-pull) kernel
 non-temporal stores avoids the write-allocate and can legitimately exceed this roofline by up to
 360/240 = 1.5x; the 360 B figure is reported too (``bytes_per_update_with_write_allocate``). Our
 kernels use non-temporal stores on grids of at least ``lbm.kernels.stores.STREAM_MIN_BYTES``.
+
+For a like-for-like figure :func:`dram_fraction` compares what DRAM really moves: the kernel's
+bytes including the write-allocate it pays (none in place or with non-temporal stores) against
+the copy's bytes including its own write-allocate (1.5 x its counted bandwidth).
 """
 
 from __future__ import annotations
@@ -39,3 +43,12 @@ def population_bytes(precision: str, write_allocate: bool) -> int:
 def roofline_mlups(bandwidth_gb_s: float, bytes_per_update: float) -> float:
     """Roofline cell updates per second in millions: ``bandwidth / bytes_per_update``."""
     return bandwidth_gb_s * 1e9 / bytes_per_update / 1e6
+
+
+def dram_fraction(mlups: float | None, dram_bytes_per_update: float,
+                  copy_gb_s: float) -> float | None:
+    """Fraction of the DRAM traffic of the ordinary-store copy (counted bandwidth x 3/2, its
+    write-allocate included) that a kernel moving ``dram_bytes_per_update`` achieves."""
+    if mlups is None:
+        return None
+    return mlups * 1e6 * dram_bytes_per_update / (1.5 * copy_gb_s * 1e9)

@@ -61,3 +61,11 @@ def test_bench_coupled_rejects_a_strain_beyond_the_config():
 
     with pytest.raises(SystemExit, match="--strain"):
         bench_config(str(ROOT / "examples" / "demo.toml"), 1.0)
+
+
+def test_dram_fraction_counts_the_copys_write_allocate():
+    from benchmarks.roofline import dram_fraction
+
+    # 100 MLUPS x 240 B = 24 GB/s against a copy counted at 36 GB/s that moved 54 GB/s
+    assert abs(dram_fraction(100.0, 240, 36.0) - 24.0 / 54.0) < 1e-12
+    assert dram_fraction(None, 240, 36.0) is None
