@@ -280,6 +280,9 @@ class BiaxialConfig:
                 )
 
 
+FLUID_SCHEMES = ("aa", "pull")
+
+
 @dataclass(frozen=True)
 class FluidConfig:
     """LBM fluid (Table 1); exactly one of ``tau`` and ``compressibility`` (Eq. 19)."""
@@ -294,9 +297,15 @@ class FluidConfig:
     """BGK relaxation time (lattice units)."""
     compressibility: float | None = None
     """Fluid compressibility beta = 3 dt^2 / (rho dx^2), 1/Pa."""
+    scheme: str = "aa"
+    """Population storage of a one-rank run (:class:`lbm.solver.FluidSolver`): ``aa`` one
+    grid advanced in place (faster), or ``pull`` two grids, the scheme of MPI runs (a serial
+    ``pull`` run and an N-rank run agree to round-off). Runs on several ranks are ``pull``."""
 
     def __post_init__(self):
         _positive("fluid", self, "viscosity", "density", "dx", "compressibility")
+        if self.scheme not in FLUID_SCHEMES:
+            _fail("fluid", "scheme", self.scheme, f"must be one of {', '.join(FLUID_SCHEMES)}")
         if self.tau is None and self.compressibility is None:
             object.__setattr__(self, "tau", 1.0)
         if self.tau is not None and self.compressibility is not None:

@@ -123,12 +123,13 @@ def fluid_normal_forces(solver: FluidSolver, platens: Platens,
 
 
 def make_solver(config: Config, units: UnitConverter, shape, origin, comm=None):
-    """The run's lattice on the box of :func:`lattice_box`: :class:`lbm.solver.FluidSolver`,
-    or with ``comm`` (mpi4py, several ranks) :class:`lbm.parallel.ParallelFluid` cut into
-    y blocks, one per rank (the processor grid LIGGGHTS is given, ``1 x ranks x 1``)."""
+    """The run's lattice on the box of :func:`lattice_box`: :class:`lbm.solver.FluidSolver`
+    (``[fluid] scheme``), or with ``comm`` (mpi4py, several ranks)
+    :class:`lbm.parallel.ParallelFluid` cut into y blocks, one per rank (the processor grid
+    LIGGGHTS is given, ``1 x ranks x 1``; two grids, pull)."""
     if comm is None:
         solver = FluidSolver(shape=shape, units=units, origin=origin, precision="fp64",
-                             walls=True)
+                             walls=True, scheme=config.fluid.scheme)
     else:
         from lbm.parallel import ParallelFluid
 

@@ -1,6 +1,6 @@
 """One-grid population storage advanced in place by the AA pattern (:mod:`lbm.kernels.inplace`).
 
-Used by :class:`lbm.solver.FluidSolver` on fully periodic lattices. Everything outside the
+Used by :class:`lbm.solver.FluidSolver` (``scheme="aa"``). Everything outside the
 kernel sees the populations as the two-grid solver keeps them (``(Q, nz, ny, nx)``, the
 post-collision populations of each cell, not yet streamed): :meth:`InPlacePopulations.array`
 rebuilds that array from the stored state, :meth:`InPlacePopulations.assign` stores one.
@@ -8,6 +8,7 @@ rebuilds that array from the stored state, :meth:`InPlacePopulations.assign` sto
 
 import numpy as np
 
+from lbm.inplace_walls import inplace_wall_step, perimeter_densities
 from lbm.kernels.inplace import direction_stride, inplace_step
 from lbm.lattice import OPP, E, Q
 
@@ -26,6 +27,7 @@ class InPlacePopulations:
         self.stride = direction_stride(self.cells, np.dtype(dtype).itemsize)
         self.buf = np.zeros(Q * self.stride, dtype)
         self.streamed = False
+        self._rho_perimeter = None   # densities of the platens' perimeter cells, per step
 
     @property
     def dtype(self):
@@ -66,10 +68,30 @@ class InPlacePopulations:
             if increments[q] != 0.0:
                 self._direction(q if self.streamed else OPP[q])[...] += increments[q]
 
-    def step(self, tau, omega_m, eps, ids, centres, vels, omegas, period, acc, stats):
+    def step(self, tau, omega_m, eps, ids, centres, vels, omegas, period, acc, stats,
+             platens=None):
         """One time step (:func:`lbm.kernels.inplace.inplace_step`); PSM where ``eps`` covers
-        cells when there are particles (``centres`` not empty), else BGK."""
+        cells when there are particles (``centres`` not empty), else BGK.
+
+        ``platens``: None for a periodic lattice, else ``(rect, xwall, vw, wacc)`` as in
+        :func:`lbm.walls.wall_step`: the interior of the fluid rectangle takes the bulk
+        kernel and its perimeter :func:`lbm.inplace_walls.inplace_wall_step`.
+        """
         nz, ny, nx = self.shape
-        inplace_step(self.buf, self.stride, nz, ny, nx, not self.streamed, tau, omega_m,
-                     len(centres) > 0, eps, ids, centres, vels, omegas, period, acc, stats)
+        odd = not self.streamed
+        window = np.array([0, nx, 0, ny], dtype=np.int64)
+        if platens is not None:
+            rect, xwall, vw, wacc = platens
+            if self._rho_perimeter is None:
+                self._rho_perimeter = np.ones(self.shape)
+            perimeter_densities(self.buf, self.stride, nz, ny, nx, self.streamed, rect, xwall,
+                                self._rho_perimeter)
+            window[:] = (rect[0] + 1, rect[1], rect[2] + 1, rect[3]) if xwall else (
+                0, nx, rect[2] + 1, rect[3])
+        inplace_step(self.buf, self.stride, nz, ny, nx, odd, tau, omega_m, len(centres) > 0,
+                     eps, ids, centres, vels, omegas, period, window, acc, stats)
+        if platens is not None:
+            inplace_wall_step(self.buf, self.stride, nz, ny, nx, odd, self._rho_perimeter,
+                              rect, xwall, vw, tau, omega_m, eps, ids, centres, vels, omegas,
+                              period, acc, wacc)
         self.streamed = not self.streamed

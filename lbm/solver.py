@@ -11,9 +11,8 @@ force -> swap -> platens advance by ``velocity * dt`` (covering / uncovering cel
 instability check. Forces on particles and platens are those of the last step.
 
 Two storage schemes compute the same steps (to rounding): two grids with the pull kernels
-of :mod:`lbm.kernels.bgk` / :mod:`lbm.kernels.psm` (every configuration), and one grid
-advanced in place by the AA pattern (:mod:`lbm.inplace`, fully periodic lattices only; half
-the memory, 1.5-2x faster on memory-bound grids).
+of :mod:`lbm.kernels.bgk` / :mod:`lbm.kernels.psm`, and one grid advanced in place by the AA
+pattern (:mod:`lbm.inplace`; half the memory, 1.4-1.6x faster on memory-bound grids).
 """
 
 import contextlib
@@ -117,8 +116,10 @@ class FluidSolver(PlatenMotion):
         with the "magic" product ``(tau - 1/2)(tau_odd - 1/2) = 3/16``, which makes the
         bounce-back/PSM wall location independent of tau (same viscosity, Eq. 14).
     scheme : "auto", "pull" or "aa"
-        Population storage: "pull" two grids, "aa" one grid advanced in place (fully
-        periodic lattices only, ``walls=False``); "auto" takes "aa" where it applies.
+        Population storage: "pull" two grids, "aa" one grid advanced in place (the AA
+        pattern, :mod:`lbm.inplace`). "auto": "aa" on a fully periodic lattice, "pull" with
+        platens (the scheme of :class:`lbm.parallel.ParallelFluid`, so that serial and MPI
+        runs of the coupled tests agree bit for bit).
     """
 
     def __init__(self, shape, units, origin=(0.0, 0.0, 0.0), precision="fp64", walls=True,
@@ -131,9 +132,6 @@ class FluidSolver(PlatenMotion):
             raise ValueError(f"walls must be True, False, 'xy' or 'y', got {walls!r}")
         if scheme not in ("auto", "pull", "aa"):
             raise ValueError(f"scheme must be 'auto', 'pull' or 'aa', got {scheme!r}")
-        if scheme == "aa" and _WALLS[walls]:
-            raise ValueError("scheme 'aa' (in place) needs a fully periodic lattice, "
-                             "walls=False; use scheme 'pull' or 'auto' with platens")
         nx, ny, nz = (int(n) for n in shape)
         if min(nx, ny, nz) < 3:
             raise ValueError(f"shape {shape} must have at least 3 cells per axis")
@@ -181,7 +179,13 @@ class FluidSolver(PlatenMotion):
 
 
     def _move_rectangle(self, new_rect, v_lu):
-        move_rectangle(self._f, self._rect, new_rect, v_lu, self._strip, self._window)
+        if self.scheme == "pull":
+            move_rectangle(self._f, self._rect, new_rect, v_lu, self._strip, self._window)
+        elif not np.array_equal(new_rect, self._rect):
+            # rare (a platen crossing a node): through the pull layout, an exact round trip
+            f = self._inplace.array()
+            move_rectangle(f, self._rect, new_rect, v_lu, self._strip, self._window)
+            self._inplace.assign(f, streamed=self._inplace.streamed)
 
     def set_particles(self, positions, velocities, omegas, radii):
         """Set the particles (SI arrays (N,3), (N,3), (N,3), (N,)) and re-map the solids."""
@@ -248,9 +252,11 @@ class FluidSolver(PlatenMotion):
             else:
                 fbox = np.array([0, nx, 0, ny])
             if self.scheme == "aa":
+                platens = (self._rect, "x" in self.walls, self._wall_velocity(),
+                           self._wacc) if self.walls else None
                 self._inplace.step(self.units.tau, self._omega_m, self._eps, self._ids,
                                    self._centres, self._vels, self._omegas, self._period,
-                                   self._acc, self._stats)
+                                   self._acc, self._stats, platens)
                 if self._body_force.any():
                     self._inplace.add_to_directions(body_force_increments(self._body_force))
             else:

@@ -96,56 +96,70 @@ def _gather_cell_walls(f, z, y, x, rect, xwall, vw, eps, buf, wacc):
     weighted by the cell's fluid fraction ``1 - eps`` (:func:`wall_step`).
     """
     nz, nx = f.shape[1], f.shape[3]
-    i0, i1, j0, j1 = rect[0], rect[1], rect[2], rect[3]
     rho_w = 1.0
     for q in range(Q):
         rho_w += f[q, z, y, x]
     for q in range(Q):
         xs = x - E[q, 0]
-        ys = y - E[q, 1]
-        wx = -1
-        if xwall:
-            wx = 0 if xs < i0 else (1 if xs > i1 else -1)
-        elif xs < 0:
-            xs += nx
-        elif xs >= nx:
-            xs -= nx
-        wy = 2 if ys < j0 else (3 if ys > j1 else -1)
-        if wx < 0 and wy < 0:
-            zs = z - E[q, 2]
-            if zs < 0:
-                zs += nz
-            elif zs >= nz:
-                zs -= nz
-            buf[q, x] = f[q, zs, ys, xs]
-            continue
-        o = OPP[q]
-        if wx >= 0 and wy >= 0:     # corner link: each platen supplies its own axis
-            ux, uy = vw[wx, 0], vw[wy, 1]
-            uz = 0.5 * (vw[wx, 2] + vw[wy, 2])
-        else:
-            w = wx if wx >= 0 else wy
-            ux, uy, uz = vw[w, 0], vw[w, 1], vw[w, 2]
-        c = 6.0 * W[q] * rho_w
-        mx, my, mz = c * E[q, 0] * ux, c * E[q, 1] * uy, c * E[q, 2] * uz
-        fin = f[o, z, y, x] + mx + my + mz
-        buf[q, x] = fin
-        # momentum given to the platen by this link, relative to the reference pressure
-        p = f[o, z, y, x] + fin
-        px, py, pz = -p * E[q, 0], -p * E[q, 1], -p * E[q, 2]
-        if wx >= 0 and wy >= 0:
-            wacc[wx, 0] += mx + 0.5 * mz
-            wacc[wy, 0] += my + 0.5 * mz
-            wacc[wx, 1] += px
-            wacc[wy, 2] += py
-            wacc[wx, 3] += 0.5 * pz
-            wacc[wy, 3] += 0.5 * pz
-        else:
-            w = wx if wx >= 0 else wy
-            wacc[w, 0] += mx + my + mz
-            wacc[w, 1] += px
-            wacc[w, 2] += py
-            wacc[w, 3] += pz
+        if not xwall:
+            xs = nx - 1 if xs < 0 else (0 if xs == nx else xs)
+        zs = z - E[q, 2]
+        zs = nz - 1 if zs < 0 else (0 if zs == nz else zs)
+        # a wall link's source (inside the platen) is never read: any valid index will do
+        pulled = f[q, zs, y - E[q, 1], xs]
+        buf[q, x] = bounce_back_link(q, pulled, f[OPP[q], z, y, x], rho_w, y, x, rect, xwall,
+                                     vw, wacc)
+    pore_pressure_books(eps, z, y, x, rect, xwall, rho_w, wacc)
+
+
+@njit(inline="always", fastmath=FASTMATH)
+def bounce_back_link(q, pulled, reflected, rho_w, y, x, rect, xwall, vw, wacc):
+    """Incoming population ``q`` of fluid cell ``(y, x)``: ``pulled`` (``f*_q`` of the
+    neighbour ``x - e_q``) if that neighbour is fluid, else moving-wall bounce-back from
+    ``reflected`` (``f*_-q`` of the cell itself), booking the mass and momentum given to the
+    platen(s) in ``wacc`` (see :func:`_gather_cell_walls`)."""
+    i0, i1, j0, j1 = rect[0], rect[1], rect[2], rect[3]
+    xs = x - E[q, 0]
+    ys = y - E[q, 1]
+    wx = -1
+    if xwall:
+        wx = 0 if xs < i0 else (1 if xs > i1 else -1)
+    wy = 2 if ys < j0 else (3 if ys > j1 else -1)
+    if wx < 0 and wy < 0:
+        return pulled
+    if wx >= 0 and wy >= 0:     # corner link: each platen supplies its own axis
+        ux, uy = vw[wx, 0], vw[wy, 1]
+        uz = 0.5 * (vw[wx, 2] + vw[wy, 2])
+    else:
+        w = wx if wx >= 0 else wy
+        ux, uy, uz = vw[w, 0], vw[w, 1], vw[w, 2]
+    c = 6.0 * W[q] * rho_w
+    mx, my, mz = c * E[q, 0] * ux, c * E[q, 1] * uy, c * E[q, 2] * uz
+    fin = reflected + mx + my + mz
+    # momentum given to the platen by this link, relative to the reference pressure
+    p = reflected + fin
+    px, py, pz = -p * E[q, 0], -p * E[q, 1], -p * E[q, 2]
+    if wx >= 0 and wy >= 0:
+        wacc[wx, 0] += mx + 0.5 * mz
+        wacc[wy, 0] += my + 0.5 * mz
+        wacc[wx, 1] += px
+        wacc[wy, 2] += py
+        wacc[wx, 3] += 0.5 * pz
+        wacc[wy, 3] += 0.5 * pz
+    else:
+        w = wx if wx >= 0 else wy
+        wacc[w, 0] += mx + my + mz
+        wacc[w, 1] += px
+        wacc[w, 2] += py
+        wacc[w, 3] += pz
+    return fin
+
+
+@njit(inline="always", fastmath=FASTMATH)
+def pore_pressure_books(eps, z, y, x, rect, xwall, rho_w, wacc):
+    """Add the fluid cell ``(z, y, x)``'s fluid fraction ``1 - eps`` and density deviation to
+    the pore-pressure sums of the platens it touches."""
+    i0, i1, j0, j1 = rect[0], rect[1], rect[2], rect[3]
     wet = 1.0 - (eps[0, z, y, x] + eps[1, z, y, x])
     dens = wet * (rho_w - 1.0)
     if xwall and x == i0:

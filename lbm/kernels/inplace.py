@@ -204,8 +204,8 @@ def _shift(lo, d):
 
 @njit(parallel=True, cache=True, **OPT)
 def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, centres, vels,
-                 omegas, period, acc, stats):
-    """One AA step (odd or even, see the module notes) on a fully periodic lattice.
+                 omegas, period, window, acc, stats):
+    """One AA step (odd or even, see the module notes) of the cells in ``window``.
 
     Parameters
     ----------
@@ -220,8 +220,12 @@ def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, cent
     psm : bool
         Whether there are particles: row blocks with covered cells take the two-solid PSM
         collision and add Eqs. (23)-(24) to ``acc``; the others plain BGK.
+    window : (4,) int64
+        ``x0, x1, y0, y1``: only cells ``x0 <= x < x1``, ``y0 <= y < y1`` (all z) are
+        updated, and give forces: the whole lattice when it is periodic, the interior of the
+        fluid rectangle with platens (:mod:`lbm.inplace_walls` updates its perimeter).
     eps, ids, centres, vels, omegas, period, acc, stats
-        As in :func:`lbm.kernels.psm.psm_step` (forces from every cell; ``acc`` is zeroed).
+        As in :func:`lbm.kernels.psm.psm_step` (``acc`` is zeroed).
     """
     vol = nz * ny * nx
     fs = directions(buf, stride, vol)
@@ -244,10 +248,10 @@ def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, cent
             st[0] = np.inf
             st[1] = 0.0
             st[2] = 0.0
-            for y in range(ny):
+            for y in range(window[2], window[3]):
                 row = _offsets(z, y, 1, nz, ny, nx, odd)
-                for xb in range(0, nx, S):
-                    n = min(S, nx - xb)
+                for xb in range(window[0], window[1], S):
+                    n = min(S, window[1] - xb)
                     e0 = (z * ny + y) * nx + xb
                     solid = psm and block_has_solid(epsf, e0, vol, n)
                     if solid:

@@ -1,12 +1,13 @@
-"""The in-place (AA pattern) scheme against the two-grid pull scheme it replaces on periodic
-lattices: same steps to rounding, exact layout round trips, bit-identical restarts."""
+"""The in-place (AA pattern) scheme against the two-grid pull scheme: same steps to rounding
+(periodic lattices, and with moving platens that cross nodes), exact layout round trips,
+bit-identical restarts."""
 
 import numpy as np
 import pytest
 
 from lbm.inplace import InPlacePopulations
 from lbm.lattice import Q
-from lbm.solver import FluidSolver
+from lbm.solver import FluidSolver, PlatenState
 from lbm.units import UnitConverter
 
 UNITS = UnitConverter.from_tau(dx=0.123e-6, nu=1.12e-6, rho=1000.0, tau=0.8)
@@ -76,10 +77,46 @@ def test_in_place_restart_continues_bit_identically_after_an_odd_step():
     np.testing.assert_array_equal(a.particle_forces_si(), b.particle_forces_si())
 
 
-def test_in_place_scheme_needs_a_periodic_lattice():
+def _with_platens(scheme, precision, walls):
+    rng = np.random.default_rng(11)
+    s = FluidSolver((20, 18, 5), UNITS, walls=walls, precision=precision, scheme=scheme,
+                    collision="trt" if precision == "fp32" else "bgk")
+    s.set_equilibrium(1.0 + 1e-3 * rng.standard_normal((5, 18, 20)), np.zeros(3))
+    # x platens move in, y platens out, at 0.04 lattice units: several node crossings
+    v = UNITS.velocity_to_si(np.array([0.04, -0.04, -0.04, 0.04]))
+    s.set_platens(PlatenState(position=np.array([2.6, 17.3, 3.4, 14.6]) * DX, velocity=v))
+    centres = np.array([[6.0, 6.0, 2.0], [10.3, 9.5, 1.2], [13.9, 12.8, 3.9]])
+    s.set_particles(centres * DX, UNITS.velocity_to_si(1e-2 * rng.standard_normal((3, 3))),
+                    UNITS.angular_velocity_to_si(1e-2 * rng.standard_normal((3, 3))),
+                    np.array([2.2, 2.6, 2.0]) * DX)
+    return s
+
+
+@pytest.mark.parametrize("precision", ["fp64", "fp32"])
+@pytest.mark.parametrize("walls", ["xy", "y"])
+def test_in_place_platens_equal_the_pull_platens(precision, walls):
+    aa, pull = (_with_platens(scheme, precision, walls) for scheme in ("aa", "pull"))
+    rect0 = pull._rect.copy()
+    tol = ROUNDING[precision]
+    for steps in (1, 14, 15):   # odd and even counts; the platens cross nodes on the way
+        aa.step(steps)
+        pull.step(steps)
+        np.testing.assert_array_equal(aa._rect, pull._rect)
+        f_aa, f_pull = aa.state()["f"], pull.state()["f"]
+        fluid = (slice(None),) + pull.fluid_cells()
+        scale = np.abs(f_pull).max()
+        assert np.abs(f_aa[fluid].astype(np.float64) - f_pull[fluid]).max() <= tol * scale
+        for name in ("particle_forces_si", "platen_forces_si", "platen_pore_pressures_si"):
+            a, b = getattr(aa, name)(), getattr(pull, name)()
+            known = np.isfinite(b)      # no x platens with walls "y": their pore pressure is NaN
+            assert np.array_equal(np.isfinite(a), known), name
+            assert np.abs(a[known] - b[known]).max() <= 1e3 * tol * np.abs(b[known]).max(), name
+        assert abs(aa.fluid_mass_lu() - pull.fluid_mass_lu()) <= 1e3 * tol * pull.fluid_mass_lu()
+    assert not np.array_equal(pull._rect, rect0)     # the platens did cross nodes
+
+
+def test_automatic_scheme_and_bad_scheme():
     assert FluidSolver((8, 8, 4), UNITS).scheme == "pull"
     assert FluidSolver((8, 8, 4), UNITS, walls=False).scheme == "aa"
-    with pytest.raises(ValueError, match="fully periodic"):
-        FluidSolver((8, 8, 4), UNITS, walls=True, scheme="aa")
     with pytest.raises(ValueError, match="scheme"):
         FluidSolver((8, 8, 4), UNITS, walls=False, scheme="esoteric")
