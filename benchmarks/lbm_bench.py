@@ -5,13 +5,13 @@ What one run does, in this order (nothing is compared across runs):
 1. measures the STREAM-copy bandwidth (:mod:`benchmarks.bandwidth`);
 2. times our plain BGK and PSM kernels (70 % FCC bed of spheres) in fp64 and fp32 through
    ``lbm.solver.FluidSolver`` (:mod:`benchmarks.ours`), in both storage schemes: in place (AA
-   pattern, entries ``bgk`` / ``psm``: what a periodic box runs) and two grids (pull, entries
-   ``bgk_pull`` / ``psm_pull``: what runs with platens); MLUPS from the solver's ``'kernel'`` time;
+   pattern, entries ``bgk`` / ``psm``: what one rank runs) and two grids (pull, entries
+   ``bgk_pull`` / ``psm_pull``: what MPI ranks run); MLUPS from the solver's ``'kernel'`` time;
 3. times the peer, lbmpy 2.0 SRT and PSM, same grid, same threads (:mod:`benchmarks.lbmpy_peer`),
    its repetitions interleaved with ours so that load from elsewhere hits both sides of a ratio;
 4. computes bytes per update, roofline fractions and peer ratios (:mod:`benchmarks.roofline`);
 5. measures the cost of mapping 10,000 paper-sized spheres onto an 825 x 825 x 16 lattice as a
-   fraction of one PSM step on that lattice (pull scheme, as in the paper's runs with platens).
+   fraction of one PSM step on that lattice (pull scheme, the one of MPI runs).
 
 Run as ``demlbm bench lbm [--json]`` or ``python -m benchmarks.lbm_bench [--json]``.
 """
@@ -290,7 +290,8 @@ def run(args) -> dict:
         "dram_fraction": "mlups x dram_bytes_per_update (write-allocate included where paid) / "
                          "(1.5 x bandwidth_gb_s, the copy's traffic with its write-allocate)",
         "scheme": "aa: one grid, in place (AA pattern), FluidSolver's scheme on periodic "
-                  "lattices; pull: two grids, its scheme with platens (the paper's runs)",
+                  "lattices and (by default) one-rank runs with platens; pull: two grids, "
+                  "the scheme of MPI runs (ParallelFluid)",
     }
     return report
 
@@ -416,7 +417,7 @@ def format_table(report: dict) -> str:
                      f"{'met' if t['met'] else ('not met' if t['met'] is False else '-')}")
     lines.append("peer = lbmpy vectorised (AVX-512) kernel; scalar = lbmpy GenericCPU kernel "
                  "(--peer-scalar); MLUPS of the kernel call alone; bgk/psm: in place (AA), "
-                 "*_pull: two grids (the scheme with platens); dram = fraction of the copy's "
+                 "*_pull: two grids (the scheme of MPI runs); dram = fraction of the copy's "
                  "DRAM traffic, write-allocates included on both sides")
     lines.append(f"load average start {report['machine_start']['loadavg']} "
                  f"end {report['machine_end']['loadavg']}")

@@ -33,7 +33,7 @@ def make_units():
 
 def make_solver(shape: tuple[int, int, int], precision: str, scheme: str = "auto"):
     """A periodic :class:`lbm.solver.FluidSolver` at rest on ``shape`` cells; ``scheme`` "aa"
-    (in place, the default on a periodic box) or "pull" (two grids, the scheme with platens)."""
+    (in place, the default on a periodic box) or "pull" (two grids, the scheme of MPI runs)."""
     from lbm.solver import FluidSolver
 
     return FluidSolver(shape=tuple(int(n) for n in shape), units=make_units(),
