@@ -31,9 +31,9 @@ def make_units():
     return UnitConverter.from_tau(DX_SI, NU_SI, RHO_SI, TAU)
 
 
-def make_solver(shape: tuple[int, int, int], precision: str, scheme: str = "auto"):
+def make_solver(shape: tuple[int, int, int], precision: str, scheme: str = "aa"):
     """A periodic :class:`lbm.solver.FluidSolver` at rest on ``shape`` cells; ``scheme`` "aa"
-    (in place, the default on a periodic box) or "pull" (two grids, the scheme of MPI runs)."""
+    (in place, the solver's default) or "pull" (two grids, the scheme of MPI runs)."""
     from lbm.solver import FluidSolver
 
     return FluidSolver(shape=tuple(int(n) for n in shape), units=make_units(),

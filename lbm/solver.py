@@ -115,23 +115,22 @@ class FluidSolver(PlatenMotion):
         "bgk": the paper's single relaxation time (Eq. 13). "trt": two relaxation times
         with the "magic" product ``(tau - 1/2)(tau_odd - 1/2) = 3/16``, which makes the
         bounce-back/PSM wall location independent of tau (same viscosity, Eq. 14).
-    scheme : "auto", "pull" or "aa"
-        Population storage: "pull" two grids, "aa" one grid advanced in place (the AA
-        pattern, :mod:`lbm.inplace`). "auto": "aa" on a fully periodic lattice, "pull" with
-        platens (the scheme of :class:`lbm.parallel.ParallelFluid`, so that serial and MPI
-        runs of the coupled tests agree bit for bit).
+    scheme : "aa" or "pull"
+        Population storage: "aa" one grid advanced in place (the AA pattern,
+        :mod:`lbm.inplace`), "pull" two grids (the scheme of :class:`lbm.parallel.ParallelFluid`:
+        a serial "pull" run and an MPI run agree bit for bit). Same steps to round-off.
     """
 
     def __init__(self, shape, units, origin=(0.0, 0.0, 0.0), precision="fp64", walls=True,
-                 mach_limit=0.3, collision="bgk", scheme="auto"):
+                 mach_limit=0.3, collision="bgk", scheme="aa"):
         if precision not in _PRECISIONS:
             raise ValueError(f"precision must be 'fp64' or 'fp32', got {precision!r}")
         if collision not in ("bgk", "trt"):
             raise ValueError(f"collision must be 'bgk' or 'trt', got {collision!r}")
         if walls not in _WALLS:
             raise ValueError(f"walls must be True, False, 'xy' or 'y', got {walls!r}")
-        if scheme not in ("auto", "pull", "aa"):
-            raise ValueError(f"scheme must be 'auto', 'pull' or 'aa', got {scheme!r}")
+        if scheme not in ("aa", "pull"):
+            raise ValueError(f"scheme must be 'aa' or 'pull', got {scheme!r}")
         nx, ny, nz = (int(n) for n in shape)
         if min(nx, ny, nz) < 3:
             raise ValueError(f"shape {shape} must have at least 3 cells per axis")
@@ -145,7 +144,7 @@ class FluidSolver(PlatenMotion):
         tau = units.tau
         self._omega_m = 1.0 / tau if collision == "bgk" else 1.0 / (0.5 + MAGIC / (tau - 0.5))
         dtype = _PRECISIONS[precision]
-        self.scheme = ("pull" if self.walls else "aa") if scheme == "auto" else scheme
+        self.scheme = scheme
         if self.scheme == "aa":
             self._inplace = InPlacePopulations((nz, ny, nx), dtype)
         else:

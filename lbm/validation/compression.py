@@ -21,15 +21,16 @@ DX, NU, RHO = 0.123e-6, 1.12e-6, 1000.0
 
 
 def run_compression(reduced=False, tau=1.0, volume_change=0.01, box_cells=None, nz=None,
-                    move_steps=None, hold_steps=None):
-    """Compress by ``volume_change`` of V0; see module docstring for the checks."""
+                    move_steps=None, hold_steps=None, scheme="aa"):
+    """Compress by ``volume_change`` of V0; see module docstring for the checks.
+    ``scheme``: the solver's population storage (:class:`lbm.solver.FluidSolver`)."""
     reduced = reduced_from_env(reduced)
     n = box_cells or (24 if reduced else 48)
     nz = nz or (3 if reduced else 8)
     move_steps = move_steps or (20 * n)
     hold_steps = hold_steps or (20 * n)
     units = UnitConverter.from_tau(dx=DX, nu=NU, rho=RHO, tau=tau)
-    solver = FluidSolver((n, n, nz), units, walls=True)
+    solver = FluidSolver((n, n, nz), units, walls=True, scheme=scheme)
     lo, hi = 1.37 * DX, (n - 1.21) * DX                 # off-lattice initial positions
     pos0 = np.array([lo, hi, lo + 0.05 * DX, hi - 0.11 * DX])
     solver.set_platens(PlatenState(position=pos0, velocity=np.zeros(4)))

@@ -118,7 +118,7 @@ def run_case(comm, dims, steps):
     ser_state = None
     out = None
     if rank == 0:
-        ser = FluidSolver(SHAPE, UNITS, walls=True)
+        ser = FluidSolver(SHAPE, UNITS, walls=True, scheme="pull")   # the scheme of ParallelFluid
         start(ser)
         advance(ser, 0, steps // 2)
         ser_state = ser.state()

@@ -115,8 +115,8 @@ def test_in_place_platens_equal_the_pull_platens(precision, walls):
     assert not np.array_equal(pull._rect, rect0)     # the platens did cross nodes
 
 
-def test_automatic_scheme_and_bad_scheme():
-    assert FluidSolver((8, 8, 4), UNITS).scheme == "pull"
-    assert FluidSolver((8, 8, 4), UNITS, walls=False).scheme == "aa"
+def test_default_scheme_and_bad_scheme():
+    assert FluidSolver((8, 8, 4), UNITS).scheme == "aa"
+    assert FluidSolver((8, 8, 4), UNITS, scheme="pull").scheme == "pull"
     with pytest.raises(ValueError, match="scheme"):
         FluidSolver((8, 8, 4), UNITS, walls=False, scheme="esoteric")

@@ -72,7 +72,7 @@ def warm_numba_cache():
         s.set_body_force(np.full(3, 1e-9) if coll == "trt" else np.zeros(3))
         s.step(1)
         s.velocity_si()
-    w = FluidSolver((10, 10, 4), units, walls=True)    # wall pass and node covering
+    w = FluidSolver((10, 10, 4), units, walls=True, scheme="pull")    # wall pass, node covering
     w.set_particles([[5 * units.dx] * 3], [[0.0] * 3], [[0.0] * 3], [2 * units.dx])
     w.step(1)
     w.set_platens(PlatenState(np.array([2.6, 7.4, 2.6, 7.4]) * units.dx, np.zeros(4)))

@@ -65,3 +65,12 @@ def test_drag_on_sphere_array_at_12_cells_per_diameter_within_5_percent(phi):
 def test_every_validation_case_passes(case):
     r = CASES[case]()
     assert r.passed, r.to_dict()
+
+
+def test_compression_conserves_mass_in_the_two_grid_scheme_too():
+    """The case of ``demlbm validate compression`` (in place by default) on the pull scheme
+    that MPI runs use: mass to 1e-6, pressure rise within 2% of (V0/V - 1)/beta."""
+    from lbm.validation.compression import run_compression
+
+    r = run_compression(reduced=True, scheme="pull")
+    assert r.passed, r.to_dict()
