@@ -176,7 +176,6 @@ class FluidSolver(PlatenMotion):
         the pull scheme (do not modify it), a copy in the in-place one."""
         return self._inplace.array() if self.scheme == "aa" else self._f
 
-
     def _move_rectangle(self, new_rect, v_lu):
         if self.scheme == "pull":
             move_rectangle(self._f, self._rect, new_rect, v_lu, self._strip, self._window)
@@ -240,16 +239,19 @@ class FluidSolver(PlatenMotion):
         with threads_for(nx * ny * nz):
             self._step(n)
 
-    def _step(self, n):
+    def _force_box(self):
+        """``x0, x1, y0, y1``: the cells whose particle forces the bulk pull kernel sums (the
+        interior of the fluid rectangle; its perimeter is the wall pass's)."""
         nx, ny, _ = self.shape
+        i0, i1, j0, j1 = self._rect
+        if not self.walls:
+            return np.array([0, nx, 0, ny])
+        xwall = "x" in self.walls
+        return np.array([i0 + 1 if xwall else 0, i1 if xwall else nx, j0 + 1, j1])
+
+    def _step(self, n):
         for _ in range(n):
             t0 = time.perf_counter()
-            i0, i1, j0, j1 = self._rect
-            if self.walls:
-                fbox = np.array([i0 + 1 if "x" in self.walls else 0,
-                                 i1 if "x" in self.walls else nx, j0 + 1, j1])
-            else:
-                fbox = np.array([0, nx, 0, ny])
             if self.scheme == "aa":
                 platens = (self._rect, "x" in self.walls, self._wall_velocity(),
                            self._wacc) if self.walls else None
@@ -259,7 +261,7 @@ class FluidSolver(PlatenMotion):
                 if self._body_force.any():
                     self._inplace.add_to_directions(body_force_increments(self._body_force))
             else:
-                collide_stream(self, len(self._centres) > 0, fbox, self._rect)
+                collide_stream(self, len(self._centres) > 0, self._force_box(), self._rect)
             t1 = time.perf_counter()
             self.time_split["kernel"] += t1 - t0
             self._particle_force = self._acc.sum(axis=0)
