@@ -298,9 +298,9 @@ class FluidConfig:
     compressibility: float | None = None
     """Fluid compressibility beta = 3 dt^2 / (rho dx^2), 1/Pa."""
     scheme: str = "aa"
-    """Population storage of a one-rank run (:class:`lbm.solver.FluidSolver`): ``aa`` one
-    grid advanced in place (faster), or ``pull`` two grids, the scheme of MPI runs (a serial
-    ``pull`` run and an N-rank run agree to round-off). Runs on several ranks are ``pull``."""
+    """Lattice population storage (:class:`lbm.solver.FluidSolver`,
+    :class:`lbm.parallel.ParallelFluid`): ``aa`` one grid advanced in place (faster), or
+    ``pull`` two grids. Serial and MPI runs of the same scheme agree to round-off."""
 
     def __post_init__(self):
         _positive("fluid", self, "viscosity", "density", "dx", "compressibility")

@@ -123,10 +123,10 @@ def fluid_normal_forces(solver: FluidSolver, platens: Platens,
 
 
 def make_solver(config: Config, units: UnitConverter, shape, origin, comm=None):
-    """The run's lattice on the box of :func:`lattice_box`: :class:`lbm.solver.FluidSolver`
-    (``[fluid] scheme``), or with ``comm`` (mpi4py, several ranks)
-    :class:`lbm.parallel.ParallelFluid` cut into y blocks, one per rank (the processor grid
-    LIGGGHTS is given, ``1 x ranks x 1``; two grids, pull)."""
+    """The run's lattice on the box of :func:`lattice_box`: :class:`lbm.solver.FluidSolver`,
+    or with ``comm`` (mpi4py, several ranks) :class:`lbm.parallel.ParallelFluid` cut into
+    y blocks, one per rank (the processor grid LIGGGHTS is given, ``1 x ranks x 1``); both
+    with the population storage of ``[fluid] scheme``."""
     if comm is None:
         solver = FluidSolver(shape=shape, units=units, origin=origin, precision="fp64",
                              walls=True, scheme=config.fluid.scheme)
@@ -134,7 +134,8 @@ def make_solver(config: Config, units: UnitConverter, shape, origin, comm=None):
         from lbm.parallel import ParallelFluid
 
         solver = ParallelFluid(shape, units, comm=comm, dims=(1, comm.Get_size()),
-                               origin=origin, precision="fp64", walls=True)
+                               origin=origin, precision="fp64", walls=True,
+                               scheme=config.fluid.scheme)
     solver.mach_limit = config.coupling.mach_limit
     return solver
 

@@ -69,29 +69,42 @@ class InPlacePopulations:
                 self._direction(q if self.streamed else OPP[q])[...] += increments[q]
 
     def step(self, tau, omega_m, eps, ids, centres, vels, omegas, period, acc, stats,
-             platens=None):
+             platens=None, window=None):
         """One time step (:func:`lbm.kernels.inplace.inplace_step`); PSM where ``eps`` covers
         cells when there are particles (``centres`` not empty), else BGK.
 
         ``platens``: None for a periodic lattice, else ``(rect, xwall, vw, wacc)`` as in
         :func:`lbm.walls.wall_step`: the interior of the fluid rectangle takes the bulk
-        kernel and its perimeter :func:`lbm.inplace_walls.inplace_wall_step`.
+        kernel and its perimeter :func:`lbm.inplace_walls.inplace_wall_step`. ``window``
+        (``x0, x1, y0, y1``, default everything): only the cells inside it are updated (the
+        owned cells of a block of :class:`lbm.parallel.ParallelFluid`).
         """
         nz, ny, nx = self.shape
         odd = not self.streamed
-        window = np.array([0, nx, 0, ny], dtype=np.int64)
+        window = np.array([0, nx, 0, ny] if window is None else window, dtype=np.int64)
+        bulk = window.copy()
         if platens is not None:
             rect, xwall, vw, wacc = platens
             if self._rho_perimeter is None:
                 self._rho_perimeter = np.ones(self.shape)
             perimeter_densities(self.buf, self.stride, nz, ny, nx, self.streamed, rect, xwall,
-                                self._rho_perimeter)
-            window[:] = (rect[0] + 1, rect[1], rect[2] + 1, rect[3]) if xwall else (
-                0, nx, rect[2] + 1, rect[3])
+                                window, self._rho_perimeter)
+            interior = (rect[0] + 1, rect[1]) if xwall else (window[0], window[1])
+            bulk[0], bulk[1] = max(window[0], interior[0]), min(window[1], interior[1])
+            bulk[2], bulk[3] = max(window[2], rect[2] + 1), min(window[3], rect[3])
+            bulk[1], bulk[3] = max(bulk[0], bulk[1]), max(bulk[2], bulk[3])
         inplace_step(self.buf, self.stride, nz, ny, nx, odd, tau, omega_m, len(centres) > 0,
-                     eps, ids, centres, vels, omegas, period, window, acc, stats)
+                     eps, ids, centres, vels, omegas, period, bulk, acc, stats)
         if platens is not None:
             inplace_wall_step(self.buf, self.stride, nz, ny, nx, odd, self._rho_perimeter,
                               rect, xwall, vw, tau, omega_m, eps, ids, centres, vels, omegas,
-                              period, acc, wacc)
+                              period, window, acc, wacc)
         self.streamed = not self.streamed
+
+    def view(self):
+        """The buffer as a ``(Q, nz, ny, nx)`` view in its stored layout (for halo exchanges)."""
+        item = self.buf.itemsize
+        nz, ny, nx = self.shape
+        return np.lib.stride_tricks.as_strided(
+            self.buf, shape=(Q, nz, ny, nx),
+            strides=(self.stride * item, ny * nx * item, nx * item, item))

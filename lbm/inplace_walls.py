@@ -41,15 +41,25 @@ def _own_slot(q, z, y, x, nz, ny, nx, stride, streamed):
 
 
 @njit(cache=True)
-def _perimeter(z, y, rect, xwall):
-    """``x0, x1, x2, x3``: the perimeter cells of row ``(z, y)`` are ``x0 <= x < x1`` and
-    ``x2 <= x < x3`` (a row next to a y platen is perimeter all along)."""
+def _perimeter(y, rect, xwall, window):
+    """``x0, x1, x2, x3``: the perimeter cells of row ``y`` inside ``window`` (``x0, x1, y0,
+    y1``, as in :func:`lbm.walls.wall_step`) are ``x0 <= x < x1`` and ``x2 <= x < x3`` (a row
+    next to a y platen is perimeter all along)."""
     i0, i1, j0, j1 = rect[0], rect[1], rect[2], rect[3]
     if y == j0 or y == j1:
-        return i0, i1 + 1, i1 + 1, i1 + 1
-    if xwall:
-        return i0, i0 + 1, i1, i1 + 1
-    return i0, i0, i0, i0
+        a, b, c, d = i0, i1 + 1, i1 + 1, i1 + 1
+    elif xwall:
+        a, b, c, d = i0, i0 + 1, i1, i1 + 1
+    else:
+        a, b, c, d = i0, i0, i0, i0
+    lo, hi = window[0], window[1]
+    return (max(a, lo), max(min(b, hi), max(a, lo)), max(c, lo), max(min(d, hi), max(c, lo)))
+
+
+@njit(cache=True)
+def _rows(rect, window):
+    """Range of the rows of ``rect`` inside ``window``."""
+    return max(rect[2], window[2]), min(rect[3] + 1, window[3])
 
 
 @njit(cache=True)
@@ -63,12 +73,14 @@ def _row_densities(buf, stride, nz, ny, nx, streamed, z, y, lo, hi, rho):
 
 
 @njit(parallel=True, cache=True)
-def perimeter_densities(buf, stride, nz, ny, nx, streamed, rect, xwall, rho):
-    """``rho[z, y, x]`` = density of every perimeter cell of ``rect`` (before a step)."""
+def perimeter_densities(buf, stride, nz, ny, nx, streamed, rect, xwall, window, rho):
+    """``rho[z, y, x]`` = density of every perimeter cell of ``rect`` in ``window`` (before a
+    step)."""
+    y0, y1 = _rows(rect, window)
     for c in prange(nz):
         z = np.int64(c)   # numba may type a prange index unsigned; z - 1 must stay an integer
-        for y in range(rect[2], rect[3] + 1):
-            x0, x1, x2, x3 = _perimeter(z, y, rect, xwall)
+        for y in range(y0, y1):
+            x0, x1, x2, x3 = _perimeter(y, rect, xwall, window)
             _row_densities(buf, stride, nz, ny, nx, streamed, z, y, x0, x1, rho)
             _row_densities(buf, stride, nz, ny, nx, streamed, z, y, x2, x3, rho)
 
@@ -106,11 +118,12 @@ def _update_cells(buf, stride, nz, ny, nx, odd, rho, z, y, x0, x1, rect, xwall, 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
 def inplace_wall_step(buf, stride, nz, ny, nx, odd, rho, rect, xwall, vw, tau, omega_m, eps,
-                      ids, centres, vels, omegas, period, acc, wacc):
-    """Update the perimeter cells of the fluid rectangle ``rect`` in an odd or even in-place
-    step (after :func:`lbm.kernels.inplace.inplace_step` on the interior, with the same
-    ``acc`` chunks). ``rho`` from :func:`perimeter_densities` before the step; ``wacc``
-    (nz, 4, 6) out, and the other parameters, as in :func:`lbm.walls.wall_step`."""
+                      ids, centres, vels, omegas, period, window, acc, wacc):
+    """Update the perimeter cells of the fluid rectangle ``rect`` inside ``window`` in an odd
+    or even in-place step (after :func:`lbm.kernels.inplace.inplace_step` on the interior,
+    with the same ``acc`` chunks). ``rho`` from :func:`perimeter_densities` before the step;
+    ``wacc`` (nz, 4, 6) out, and the other parameters, as in :func:`lbm.walls.wall_step`."""
+    y0, y1 = _rows(rect, window)
     wacc[:] = 0.0
     nchunk = acc.shape[0]
     for c in prange(nchunk):
@@ -119,8 +132,8 @@ def inplace_wall_step(buf, stride, nz, ny, nx, odd, rho, rect, xwall, vw, tau, o
         sol = np.empty((9, nx))
         out = np.empty((Q, 1, 1, nx), buf.dtype)
         for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
-            for y in range(rect[2], rect[3] + 1):
-                x0, x1, x2, x3 = _perimeter(z, y, rect, xwall)
+            for y in range(y0, y1):
+                x0, x1, x2, x3 = _perimeter(y, rect, xwall, window)
                 if x0 < x1:
                     _update_cells(buf, stride, nz, ny, nx, odd, rho, z, y, x0, x1, rect, xwall,
                                   vw, tau, omega_m, eps, ids, centres, vels, omegas, period,

@@ -37,6 +37,20 @@ up to fast-math reassociation (1 ulp). An x face cuts rows, so a fluid cell whos
 holds a solid but whose local part of the row does not takes the BGK path here (measured
 1.3e-17 absolute, 3e-15 of the largest population, after 200 steps on 2 x 2 ranks).
 
+In place (``scheme="aa"``, y blocks only)
+-----------------------------------------
+The in-place storage of :mod:`lbm.inplace` on the local block. An even step reads and
+writes each owned cell's own slots: no exchange. An odd step reads the incoming populations
+of the cells next to a face from the ghost layer and writes their outgoing ones into it, so
+it sits between two exchanges of the same five direction arrays per face: before it, the
+ghost layer receives the neighbour's boundary layer (the swapped layout keeps ``C_q`` in
+direction array ``-q``, so the arrays sent are the opposites of the pull ones); after it,
+the ghost layer goes back to the neighbour, whose boundary cells read it in the next (even)
+step. The bytes per two steps are those of the pull scheme. Platens: the wall pass of
+:mod:`lbm.inplace_walls` on the owned cells (``window``); node covering goes through the
+pull layout with a full exchange, as above. Tested against the serial in-place solver
+(``tests/lbm/mpi_walls_check.py --scheme aa``).
+
 Particles (PSM)
 ---------------
 Every rank receives all particles (same SI arrays on every rank: the DEM side holds them
@@ -81,8 +95,9 @@ import time
 import numpy as np
 
 from lbm.diagnostics import LatticeInstability, check_stats
-from lbm.fields import moments, set_equilibrium
-from lbm.lattice import CS2, E, Q
+from lbm.fields import body_force_increments, moments, set_equilibrium
+from lbm.inplace import InPlacePopulations
+from lbm.lattice import CS2, OPP, E, Q
 from lbm.platen_motion import PlatenMotion
 from lbm.solids import map_spheres
 from lbm.solver import _WALLS, FORCE_CHUNKS, MAGIC, collide_stream, particles_to_lu, threads_for
@@ -144,16 +159,22 @@ class ParallelFluid(PlatenMotion):
         As in :class:`lbm.solver.FluidSolver` (see "Platens" in the module docstring).
     check_every : int
         Steps between global instability checks (each is one small ``Allreduce``).
+    scheme : "pull" or "aa"
+        Population storage, as in :class:`lbm.solver.FluidSolver`; "aa" (in place) needs a
+        decomposition along y only (``dims = (1, N)``). See "In place" in the module notes.
     """
 
     def __init__(self, shape, units, comm=None, dims=None, origin=(0.0, 0.0, 0.0),
-                 precision="fp64", walls=False, mach_limit=0.3, collision="bgk", check_every=1):
+                 precision="fp64", walls=False, mach_limit=0.3, collision="bgk", check_every=1,
+                 scheme="pull"):
         if walls not in _WALLS:
             raise ValueError(f"walls must be True, False, 'xy' or 'y', got {walls!r}")
         if precision not in _PRECISIONS:
             raise ValueError(f"precision must be 'fp64' or 'fp32', got {precision!r}")
         if collision not in ("bgk", "trt"):
             raise ValueError(f"collision must be 'bgk' or 'trt', got {collision!r}")
+        if scheme not in ("aa", "pull"):
+            raise ValueError(f"scheme must be 'aa' or 'pull', got {scheme!r}")
         if comm is None:
             from mpi4py import MPI
             comm = MPI.COMM_WORLD
@@ -161,7 +182,12 @@ class ParallelFluid(PlatenMotion):
         if min(nx, ny, nz) < 3:
             raise ValueError(f"shape {shape} must have at least 3 cells per axis")
         size = comm.Get_size()
-        px, py = (int(d) for d in (dims or default_dims(size, (nx, ny, nz))))
+        if dims is None:
+            dims = (1, size) if scheme == "aa" else default_dims(size, (nx, ny, nz))
+        px, py = (int(d) for d in dims)
+        if scheme == "aa" and px > 1:
+            raise ValueError(f"scheme 'aa' decomposes y only: dims must be (1, {size}), got "
+                             f"({px}, {py}); use scheme 'pull' for x blocks")
         if px * py != size:
             raise ValueError(f"dims {px} x {py} = {px * py} blocks for {size} ranks")
         if nx // px < 2 or ny // py < 2:
@@ -194,8 +220,13 @@ class ParallelFluid(PlatenMotion):
         self._omega_m = 1.0 / tau if collision == "bgk" else 1.0 / (0.5 + MAGIC / (tau - 0.5))
         lnx, lny, _ = self.local_shape
         dtype = _PRECISIONS[precision]
-        self._f = np.zeros((Q, nz, lny, lnx), dtype)
-        self._g = np.zeros_like(self._f)
+        self.scheme = scheme
+        if scheme == "aa":
+            self._inplace = InPlacePopulations((nz, lny, lnx), dtype)
+        else:
+            self._f = np.zeros((Q, nz, lny, lnx), dtype)
+            self._g = np.zeros_like(self._f)
+        self._dtype = np.dtype(dtype)
         self._eps = np.zeros((2, nz, lny, lnx), np.float32)
         self._ids = np.full((2, nz, lny, lnx), -1, np.int32)
         self._stats = np.zeros((nz, 3))
@@ -239,7 +270,7 @@ class ParallelFluid(PlatenMotion):
     def halo_bytes_per_step(self):
         """Bytes this rank sends per step (= receives): 5 populations per decomposed face."""
         lnx, lny, nz = self.local_shape
-        item = self._f.itemsize
+        item = self._dtype.itemsize
         b = 0
         if self.ghost[0]:
             b += 2 * len(CROSS_PLUS[0]) * nz * lny * item
@@ -254,32 +285,43 @@ class ParallelFluid(PlatenMotion):
         if key not in self._buf:
             lnx, lny, nz = self.local_shape
             face = lny if axis == 0 else lnx
-            self._buf[key] = (np.empty((n, nz, face), self._f.dtype),
-                              np.empty((n, nz, face), self._f.dtype))
+            self._buf[key] = (np.empty((n, nz, face), self._dtype),
+                              np.empty((n, nz, face), self._dtype))
         return self._buf[key]
 
     def _face(self, f, axis, index):
         """View ``f[:, :, :, index]`` (axis 0) or ``f[:, :, index, :]`` (axis 1)."""
         return f[:, :, :, index] if axis == 0 else f[:, :, index, :]
 
-    def exchange(self, f=None, full=False):
-        """Refresh the ghost layers of ``f`` (default: the current populations): the
-        populations the next step pulls across the faces, or all ``Q`` of them (``full``,
-        for reading whole ghost cells, e.g. their density)."""
+    def exchange(self, f=None, full=False, mode="pull"):
+        """Refresh the ghost layers of ``f`` (default: the current pull-scheme populations):
+        the populations the next step pulls across the faces, or all ``Q`` of them (``full``,
+        for reading whole ghost cells, e.g. their density). ``mode`` "aa_forward" /
+        "aa_reverse": the two exchanges around an odd in-place step (module notes)."""
         f = self._f if f is None else f
         for axis in (0, 1):
             if self.ghost[axis]:
-                self._exchange_axis(f, axis, full)
+                self._exchange_axis(f, axis, full, mode)
 
-    def _exchange_axis(self, f, axis, full=False):
-        """Send the populations leaving the owned block through both faces of ``axis``."""
+    def _exchange_axis(self, f, axis, full=False, mode="pull"):
+        """Send the populations leaving the owned block through both faces of ``axis``
+        (``mode`` "pull"/"aa_forward"), or those an odd in-place step wrote into the ghost
+        layers back to their owners (``mode`` "aa_reverse")."""
         lower, upper = self._nbr[axis]
         m = self.owned[axis]
-        # moving +axis: from the top owned layer (index m) into the neighbour's lower ghost (0)
-        # moving -axis: from the bottom owned layer (index 1) into the neighbour's upper ghost
+        # per sign: (direction arrays, layer sent, layer received into, to, from)
+        # pull, moving +axis: from the top owned layer (index m) into the neighbour's lower
+        # ghost (0); moving -axis: from the bottom owned layer (1) into its upper ghost
         every = tuple(range(Q))
-        plan = {1: (every if full else CROSS_PLUS[axis], m, 0, upper, lower),
-                -1: (every if full else CROSS_MINUS[axis], 1, m + 1, lower, upper)}
+        plus = every if full else CROSS_PLUS[axis]
+        minus = every if full else CROSS_MINUS[axis]
+        if mode == "pull":
+            plan = {1: (plus, m, 0, upper, lower), -1: (minus, 1, m + 1, lower, upper)}
+        elif mode == "aa_forward":     # the swapped layout keeps C_q in direction array -q
+            plan = {1: (tuple(OPP[q] for q in plus), m, 0, upper, lower),
+                    -1: (tuple(OPP[q] for q in minus), 1, m + 1, lower, upper)}
+        else:                          # aa_reverse: ghost layer -> the owner's boundary layer
+            plan = {1: (plus, m + 1, 1, upper, lower), -1: (minus, 0, m, lower, upper)}
         t0 = time.perf_counter()
         reqs = []
         for sign, (qs, _, _, _, src) in plan.items():
@@ -315,12 +357,24 @@ class ParallelFluid(PlatenMotion):
                               (nz, ny, nx, 3))
         rho_l = np.ascontiguousarray(rho[:, iy][:, :, ix])
         vel_l = np.ascontiguousarray(vel[:, iy][:, :, ix])
-        set_equilibrium(self._f, rho_l, vel_l)
+        f = self._f if self.scheme == "pull" else np.empty((Q,) + rho_l.shape, self._dtype)
+        set_equilibrium(f, rho_l, vel_l)
+        if self.scheme == "aa":
+            self._inplace.assign(f)
 
-    def set_populations(self, f_global):
-        """Load *global* shifted populations ``(Q, nz, ny, nx)`` (ghosts filled too)."""
+    def set_populations(self, f_global, streamed=False):
+        """Load *global* shifted populations ``(Q, nz, ny, nx)`` (ghosts filled too);
+        ``streamed``: where an in-place run stood in its pair of steps (checkpoints)."""
         ix, iy = self._local_index(0), self._local_index(1)
-        self._f[...] = np.asarray(f_global)[:, :, iy][:, :, :, ix]
+        local = np.asarray(f_global)[:, :, iy][:, :, :, ix]
+        if self.scheme == "aa":
+            self._inplace.assign(local, streamed=streamed)
+        else:
+            self._f[...] = local
+
+    def _populations(self):
+        """Local ``(Q, nz, lny, lnx)`` post-collision populations (a copy in place)."""
+        return self._inplace.array() if self.scheme == "aa" else self._f
 
     def set_body_force(self, force_density_si):
         """Uniform body force per unit volume, N/m^3, shape (3,)."""
@@ -383,11 +437,15 @@ class ParallelFluid(PlatenMotion):
     def _step(self, n):
         ts = self.time_split
         for _ in range(n):
-            self.exchange(self._f)
+            if self.scheme == "aa":
+                self._step_in_place()
+            else:
+                self.exchange(self._f)
             t0 = time.perf_counter()
-            collide_stream(self, self.n_particles > 0,
-                           self._force_box() if self.n_particles else None,
-                           self._rect - self._shift)
+            if self.scheme == "pull":
+                collide_stream(self, self.n_particles > 0,
+                               self._force_box() if self.n_particles else None,
+                               self._rect - self._shift)
             t1 = time.perf_counter()
             ts["kernel"] += t1 - t0
             if self.n_particles or self.walls:
@@ -400,6 +458,25 @@ class ParallelFluid(PlatenMotion):
             if self.check_every > 0 and self.step_count % self.check_every == 0:
                 self._check()
             ts["check"] += time.perf_counter() - t2
+
+    def _step_in_place(self):
+        """One in-place step on the owned cells: an odd step between the two exchanges of
+        the module notes ("In place"), an even one without any."""
+        odd = not self._inplace.streamed
+        view = self._inplace.view()
+        if odd:
+            self.exchange(view, mode="aa_forward")
+        t0 = time.perf_counter()
+        platens = (self._rect - self._shift, "x" in self.walls, self._wall_velocity(),
+                   self._wacc) if self.walls else None
+        self._inplace.step(self.units.tau, self._omega_m, self._eps, self._ids, self._centres,
+                           self._vels, self._omegas, self._period, self._acc, self._stats,
+                           platens, self._window)
+        if self._body_force.any():
+            self._inplace.add_to_directions(body_force_increments(self._body_force))
+        self.time_split["kernel"] += time.perf_counter() - t0
+        if odd:
+            self.exchange(view, mode="aa_reverse")
 
     def _fold_forces(self):
         """Fold this rank's image sums into its particles; the sum over ranks is taken when
@@ -450,14 +527,19 @@ class ParallelFluid(PlatenMotion):
         from the ghost layer), as one :func:`lbm.walls.move_rectangle` call does serially."""
         x_first = self._rect.copy()
         x_first[:2] = new_rect[:2]
+        if np.array_equal(new_rect, self._rect):
+            return
+        # in place: through the pull layout (an exact round trip, only at node crossings)
+        f = self._f if self.scheme == "pull" else self._inplace.array()
         for target in (x_first, np.asarray(new_rect, dtype=np.int64)):
             if np.array_equal(target, self._rect):
                 continue
-            self.exchange(full=True)
+            self.exchange(f, full=True)
             local = self._rect - self._shift
-            move_rectangle(self._f, local, target - self._shift, v_lu, self._strip,
-                           self._window)
+            move_rectangle(f, local, target - self._shift, v_lu, self._strip, self._window)
             self._rect = target.copy()
+        if self.scheme == "aa":
+            self._inplace.assign(f, streamed=self._inplace.streamed)
 
     def _check(self):
         """Global instability check; every rank raises if any rank's statistics are bad."""
@@ -471,7 +553,7 @@ class ParallelFluid(PlatenMotion):
         rmin, u2max, bad = -glob[0], glob[1], glob[2]
         if bad == 0.0 and rmin > 0.0 and u2max <= (self.mach_limit**2) * CS2:
             return
-        check_stats(st, self.step_count, self.mach_limit, lambda: self._f)   # raises on the culprit
+        check_stats(st, self.step_count, self.mach_limit, self._populations)   # raises here
         raise LatticeInstability(f"step {self.step_count}: the lattice became unstable on "
                                  f"another rank (rank {self.rank} is clean)")
 
@@ -500,7 +582,7 @@ class ParallelFluid(PlatenMotion):
         return self._platen_force_total
 
     def _owned_moments(self):
-        rho, u = moments(self._f, self._body_force)
+        rho, u = moments(self._populations(), self._body_force)
         s = self.owned_slice
         return rho[s], u[s]
 
@@ -522,12 +604,12 @@ class ParallelFluid(PlatenMotion):
     def fluid_mass_lu(self):
         """Lattice mass between the platens (of the whole lattice without platens) minus the
         strip books, as :meth:`lbm.solver.FluidSolver.fluid_mass_lu` (collective)."""
-        rho = moments(self._f, self._body_force)[0][self.fluid_cells()]
+        rho = moments(self._populations(), self._body_force)[0][self.fluid_cells()]
         return float(self._allreduce([rho.sum() - self._strip.sum()])[0])
 
     def fluid_momentum_lu(self):
         """(3,) lattice momentum of the fluid cells between the platens (collective)."""
-        rho, u = moments(self._f, self._body_force)
+        rho, u = moments(self._populations(), self._body_force)
         s = self.fluid_cells()
         return self._allreduce((rho[s][..., None] * u[s]).sum(axis=(0, 1, 2)))
 
@@ -535,7 +617,7 @@ class ParallelFluid(PlatenMotion):
         """Mean pore pressure between the platens, Pa, weighted by the fluid fraction as in
         :meth:`lbm.solver.FluidSolver.mean_pressure_si` (collective)."""
         s = self.fluid_cells()
-        rho = moments(self._f, self._body_force)[0][s]
+        rho = moments(self._populations(), self._body_force)[0][s]
         phi = 1.0 - self._eps[(slice(None),) + s].astype(np.float64).sum(axis=0)
         num, den = self._allreduce([((rho - 1.0) * phi).sum(), phi.sum()])
         return float(self.units.pressure_to_si(CS2 * num / den))
@@ -556,15 +638,15 @@ class ParallelFluid(PlatenMotion):
 
     def gather_populations(self, root=0):
         """Global ``(Q, nz, ny, nx)`` populations on ``root`` (None elsewhere)."""
-        return self.gather(self._f, root)
+        return self.gather(self._populations(), root)
 
     def gather_density_lu(self, root=0):
         """Global ``(nz, ny, nx)`` density on ``root``."""
-        return self.gather(moments(self._f, self._body_force)[0], root)
+        return self.gather(moments(self._populations(), self._body_force)[0], root)
 
     def gather_velocity_si(self, root=0):
         """Global ``(nz, ny, nx, 3)`` velocity (m/s) on ``root``."""
-        u = moments(self._f, self._body_force)[1]
+        u = moments(self._populations(), self._body_force)[1]
         g = self.gather(np.moveaxis(u, -1, 0), root)
         return None if g is None else self.units.velocity_to_si(np.moveaxis(g, 0, -1))
 
@@ -592,7 +674,8 @@ class ParallelFluid(PlatenMotion):
         restarts on any number of ranks, or serially."""
         forces = self._reduced_forces()
         strip = self._allreduce(self._strip)
-        f, eps, ids = (self.gather(a, root) for a in (self._f, self._eps, self._ids))
+        f, eps, ids = (self.gather(a, root)
+                       for a in (self._populations(), self._eps, self._ids))
         if self.rank != root:
             return None
         centres, vels, omegas, radii = self._particles_lu
@@ -600,7 +683,8 @@ class ParallelFluid(PlatenMotion):
              "omegas": omegas, "radii": radii, "rect": self._rect, "strip": strip,
              "platen_lu": self._platen_lu, "platen_v_lu": self._platen_v_lu,
              "body_force": self._body_force, "particle_force": forces,
-             "platen_force": self._platen_force_total}
+             "platen_force": self._platen_force_total,
+             "f_streamed": self.scheme == "aa" and self._inplace.streamed}
         d = {k: np.array(v, copy=True) for k, v in d.items()}
         d["step_count"] = np.array(self.step_count)
         return d
@@ -609,10 +693,11 @@ class ParallelFluid(PlatenMotion):
         """Restore a :meth:`state` dict (or a :class:`lbm.solver.FluidSolver` one) of the same
         global shape and precision, on every rank (collective)."""
         nx, ny, nz = self.shape
-        if d["f"].shape != (Q, nz, ny, nx) or d["f"].dtype != self._f.dtype:
+        if d["f"].shape != (Q, nz, ny, nx) or d["f"].dtype != self._dtype:
             raise ValueError(f"state populations {d['f'].shape} {d['f'].dtype} do not match "
-                             f"this lattice {(Q, nz, ny, nx)} {self._f.dtype}")
-        self.set_populations(d["f"])
+                             f"this lattice {(Q, nz, ny, nx)} {self._dtype}")
+        self.set_populations(d["f"], streamed=self.scheme == "aa"
+                             and bool(d.get("f_streamed", False)))
         self._set_particle_arrays(d["centres"], d["vels"], d["omegas"], d["radii"])
         self._rect = np.array(d["rect"], dtype=np.int64)
         self._strip = np.array(d["strip"], float) if self._keeps_books else np.zeros(4)

@@ -32,8 +32,7 @@ def test_two_rank_coupled_run_matches_the_serial_run(prepared, tmp_path):
     from coupler.undrained import run_undrained_biaxial
 
     base = prepared[0]
-    serial = coupled_config(base, run={"output_dir": str(tmp_path / "serial")},
-                            fluid={"scheme": "pull"})      # the lattice scheme of MPI runs
+    serial = coupled_config(base, run={"output_dir": str(tmp_path / "serial")})
     parallel = coupled_config(base, run={"output_dir": str(tmp_path / "parallel")})
     for cfg in (serial, parallel):
         _copy_specimen(base, cfg)

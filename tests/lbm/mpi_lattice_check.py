@@ -115,16 +115,16 @@ def momentum_l1(ser):
 
 
 def run_case(comm, name, shape, steps, dims, precision, collision, spheres, generic, body,
-             origin=False):
+             origin=False, scheme="pull"):
     rank = comm.Get_rank()
     rho, vel = initial_fields(shape)
     par = ParallelFluid(shape, UNITS, comm=comm, dims=dims, precision=precision,
-                        collision=collision, walls=False, check_every=50)
+                        collision=collision, walls=False, check_every=50, scheme=scheme)
     par.set_equilibrium(rho, vel)
     ser = None
     if rank == 0:
         ser = FluidSolver(shape, UNITS, precision=precision, collision=collision, walls=False,
-                          scheme="pull")   # the scheme ParallelFluid runs
+                          scheme=scheme)
         ser.set_equilibrium(rho, vel)
     if spheres:
         p = particles(shape, generic)
@@ -189,6 +189,8 @@ def main(argv=None):
     p.add_argument("--dims", default=None,
                    help="comma list of PXxPY decompositions to run in turn (default: y only)")
     p.add_argument("--cases", default="fluid,psm,psm_generic")
+    p.add_argument("--scheme", default="pull", choices=("pull", "aa"),
+                   help="lattice storage of both solvers (aa: y blocks only)")
     args = p.parse_args(argv)
     comm = MPI.COMM_WORLD
     shape = tuple(int(v) for v in args.shape.split("x"))
@@ -202,7 +204,7 @@ def main(argv=None):
         for name in args.cases.split(","):
             prec, coll, spheres, generic, body = spec[name]
             res = run_case(comm, name, shape, args.steps, dims, prec, coll, spheres, generic,
-                           body)
+                           body, scheme=args.scheme)
             if spheres and dims is not None and dims[0] > 1:
                 # where do the differences come from? after one step, before they spread
                 first = run_case(comm, name, shape, 1, dims, prec, coll, spheres, generic,

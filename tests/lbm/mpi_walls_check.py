@@ -18,6 +18,9 @@ runs :class:`lbm.solver.FluidSolver` alongside and compares:
   checkpoint), loaded into a new decomposed lattice, continues to the same step-200
   populations bit for bit; the serial state loaded into a decomposed lattice too.
 
+``--scheme aa`` runs both solvers in place (y blocks only; with ``--steps`` odd at half
+time, e.g. 202, the checkpoint falls after an odd step).
+
 Rank 0 prints one JSON line ``{"ok": ..., "cases": [...]}``; every rank exits 1 on failure.
 """
 
@@ -97,9 +100,10 @@ def rel(a, b):
     return float(np.abs(np.asarray(a) - np.asarray(b)).max() / np.abs(b).max())
 
 
-def run_case(comm, dims, steps):
+def run_case(comm, dims, steps, scheme):
     rank = comm.Get_rank()
-    par = ParallelFluid(SHAPE, UNITS, comm=comm, dims=dims, walls=True, check_every=20)
+    par = ParallelFluid(SHAPE, UNITS, comm=comm, dims=dims, walls=True, check_every=20,
+                        scheme=scheme)
     start(par)
     advance(par, 0, steps // 2)
     ckpt = par.state()
@@ -109,7 +113,8 @@ def run_case(comm, dims, steps):
     rect = par._rect.copy()
 
     # restart from the decomposed checkpoint on a fresh decomposed lattice
-    again = ParallelFluid(SHAPE, UNITS, comm=comm, dims=dims, walls=True, check_every=20)
+    again = ParallelFluid(SHAPE, UNITS, comm=comm, dims=dims, walls=True, check_every=20,
+                          scheme=scheme)
     again.load_state(comm.bcast(ckpt, root=0))
     advance(again, steps // 2, steps)
     f_again = again.gather_populations()
@@ -118,7 +123,8 @@ def run_case(comm, dims, steps):
     ser_state = None
     out = None
     if rank == 0:
-        ser = FluidSolver(SHAPE, UNITS, walls=True, scheme="pull")   # the scheme of ParallelFluid
+        ser = FluidSolver(SHAPE, UNITS, walls=True, scheme=scheme)
+        f_ser = None
         start(ser)
         advance(ser, 0, steps // 2)
         ser_state = ser.state()
@@ -126,14 +132,16 @@ def run_case(comm, dims, steps):
         s_mass, s_pressure, s_pforce, s_ppore = ser.fluid_mass_lu(), ser.mean_pressure_si(), \
             ser.platen_forces_si(), ser.platen_pore_pressures_si()
         s_fforce = ser._particle_force
-        diff = np.abs(f_par - ser._f)
-        scale = np.abs(ser._f).max()
+        f_ser = ser.state()["f"]
+        diff = np.abs(f_par - f_ser)
+        scale = np.abs(f_ser).max()
         out = {"dims": list(par.dims), "ranks": comm.Get_size(), "steps": steps,
+               "scheme": scheme,
                "rect_final": rect.tolist(), "rect_serial": ser._rect.tolist(),
                "rect_start": [int(v) for v in np.array(
                    [np.floor(PLATENS_LU[0]) + 1, np.ceil(PLATENS_LU[1]) - 1,
                     np.floor(PLATENS_LU[2]) + 1, np.ceil(PLATENS_LU[3]) - 1])],
-               "populations_bitwise_equal": bool(np.array_equal(f_par, ser._f)),
+               "populations_bitwise_equal": bool(np.array_equal(f_par, f_ser)),
                "populations_max_abs_diff": float(diff.max()),
                "populations_max_abs": float(scale),
                "mass_rel_diff": abs(mass - s_mass) / s_mass,
@@ -146,14 +154,14 @@ def run_case(comm, dims, steps):
                "restart_mass_rel_diff": abs(mass_again - mass) / mass}
     # the serial checkpoint continued on the decomposed lattice
     from_serial = ParallelFluid(SHAPE, UNITS, comm=comm, dims=dims, walls=True,
-                                check_every=20)
+                                check_every=20, scheme=scheme)
     from_serial.load_state(comm.bcast(ser_state, root=0))
     advance(from_serial, steps // 2, steps)
     f_from_serial = from_serial.gather_populations()
     if rank == 0:
         x_cut = par.dims[0] > 1
         bound = 1e-13 * out["populations_max_abs"] if x_cut else 0.0
-        out["serial_restart_max_abs_diff"] = float(np.abs(f_from_serial - ser._f).max())
+        out["serial_restart_max_abs_diff"] = float(np.abs(f_from_serial - f_ser).max())
         out["bound_populations_abs"] = bound
         out["ok"] = bool(out["populations_max_abs_diff"] <= bound
                          and out["serial_restart_max_abs_diff"] <= bound
@@ -174,11 +182,13 @@ def main(argv=None):
     p = argparse.ArgumentParser()
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--dims", default=None, help="comma list of PXxPY (default: y only)")
+    p.add_argument("--scheme", default="pull", choices=("pull", "aa"),
+                   help="lattice storage of both the decomposed and the serial solver")
     args = p.parse_args(argv)
     comm = MPI.COMM_WORLD
     all_dims = ([tuple(int(v) for v in d.split("x")) for d in args.dims.split(",")]
                 if args.dims else [None])
-    results = [run_case(comm, dims, args.steps) for dims in all_dims]
+    results = [run_case(comm, dims, args.steps, args.scheme) for dims in all_dims]
     ok = True
     if comm.Get_rank() == 0:
         ok = all(r["ok"] for r in results)

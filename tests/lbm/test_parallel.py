@@ -111,6 +111,34 @@ def test_moving_platens_on_four_ranks_match_serial():
     assert by_dims[2, 2]["populations_max_abs_diff"] <= by_dims[2, 2]["bound_populations_abs"]
 
 
+def test_in_place_platens_on_two_and_four_ranks_are_bit_identical_to_serial():
+    """The in-place scheme (``scheme="aa"``) against the serial in-place solver; 202 steps, so
+    the restart checkpoint (step 101) falls after an odd step, between its two exchanges'
+    pair of steps."""
+    for ranks in (2, 4):
+        (case,) = _launch(ranks, "--scheme", "aa", "--steps", "202", script=WALLS_SCRIPT)["cases"]
+        assert case["dims"] == [1, ranks] and case["rect_final"] != case["rect_start"]
+        assert case["populations_bitwise_equal"] and case["restart_bitwise_equal"], case
+        assert case["serial_restart_max_abs_diff"] == 0.0, case
+
+
+def test_in_place_fluid_and_spheres_on_two_ranks_are_bit_identical_to_serial():
+    report = _launch(2, "--scheme", "aa", "--steps", "201")
+    for case in report["cases"]:
+        assert case["dims"] == [1, 2] and case["populations_bitwise_equal"], case
+
+
+def test_in_place_scheme_refuses_x_blocks():
+    from mpi4py import MPI
+
+    from lbm.parallel import ParallelFluid
+    from lbm.units import UnitConverter
+
+    units = UnitConverter.from_tau(dx=1e-6, nu=1e-6, rho=1000.0, tau=0.8)
+    with pytest.raises(ValueError, match="decomposes y only"):
+        ParallelFluid((16, 16, 4), units, comm=MPI.COMM_SELF, dims=(2, 1), scheme="aa")
+
+
 def test_unknown_walls_are_refused_clearly():
     from lbm.parallel import ParallelFluid
     from lbm.units import UnitConverter
