@@ -5,13 +5,14 @@ What one run does, in this order (nothing is compared across runs):
 1. measures the STREAM-copy bandwidth (:mod:`benchmarks.bandwidth`);
 2. times our plain BGK and PSM kernels (70 % FCC bed of spheres) in fp64 and fp32 through
    ``lbm.solver.FluidSolver`` (:mod:`benchmarks.ours`), in both storage schemes: in place (AA
-   pattern, entries ``bgk`` / ``psm``: what one rank runs) and two grids (pull, entries
-   ``bgk_pull`` / ``psm_pull``: what MPI ranks run); MLUPS from the solver's ``'kernel'`` time;
+   pattern, entries ``bgk`` / ``psm``: the default) and two grids (pull, entries
+   ``bgk_pull`` / ``psm_pull``: the alternative, needed for x blocks on MPI ranks); MLUPS from
+   the solver's ``'kernel'`` time;
 3. times the peer, lbmpy 2.0 SRT and PSM, same grid, same threads (:mod:`benchmarks.lbmpy_peer`),
    its repetitions interleaved with ours so that load from elsewhere hits both sides of a ratio;
 4. computes bytes per update, roofline fractions and peer ratios (:mod:`benchmarks.roofline`);
 5. measures the cost of mapping 10,000 paper-sized spheres onto an 825 x 825 x 16 lattice as a
-   fraction of one PSM step on that lattice (pull scheme, the one of MPI runs).
+   fraction of one PSM step on that lattice (default, in-place scheme).
 
 Run as ``demlbm bench lbm [--json]`` or ``python -m benchmarks.lbm_bench [--json]``.
 """
@@ -197,7 +198,7 @@ def _mapping(shape, n_spheres, steps, reps) -> dict:
 
     centres, radii = paper_monolayer(n_spheres, shape)
     args = ours.particle_arrays(centres, radii)
-    solver = ours.make_solver(shape, "fp64", "pull")
+    solver = ours.make_solver(shape, "fp64")
     solver.set_particles(*args)  # warm-up: compilation / cache load
     times = []
     for _ in range(reps):
@@ -290,8 +291,8 @@ def run(args) -> dict:
         "dram_fraction": "mlups x dram_bytes_per_update (write-allocate included where paid) / "
                          "(1.5 x bandwidth_gb_s, the copy's traffic with its write-allocate)",
         "scheme": "aa: one grid, in place (AA pattern), FluidSolver's scheme on periodic "
-                  "lattices and (by default) one-rank runs with platens; pull: two grids, "
-                  "the scheme of MPI runs (ParallelFluid)",
+                  "lattices and with platens, serial and MPI (the default); pull: two grids "
+                  "(the alternative; ParallelFluid's x blocks need it)",
     }
     return report
 
@@ -417,7 +418,7 @@ def format_table(report: dict) -> str:
                      f"{'met' if t['met'] else ('not met' if t['met'] is False else '-')}")
     lines.append("peer = lbmpy vectorised (AVX-512) kernel; scalar = lbmpy GenericCPU kernel "
                  "(--peer-scalar); MLUPS of the kernel call alone; bgk/psm: in place (AA), "
-                 "*_pull: two grids (the scheme of MPI runs); dram = fraction of the copy's "
+                 "*_pull: two grids (the alternative scheme); dram = fraction of the copy's "
                  "DRAM traffic, write-allocates included on both sides")
     lines.append(f"load average start {report['machine_start']['loadavg']} "
                  f"end {report['machine_end']['loadavg']}")

@@ -33,7 +33,7 @@ def make_units():
 
 def make_solver(shape: tuple[int, int, int], precision: str, scheme: str = "aa"):
     """A periodic :class:`lbm.solver.FluidSolver` at rest on ``shape`` cells; ``scheme`` "aa"
-    (in place, the solver's default) or "pull" (two grids, the scheme of MPI runs)."""
+    (in place, the solver's default) or "pull" (two grids)."""
     from lbm.solver import FluidSolver
 
     return FluidSolver(shape=tuple(int(n) for n in shape), units=make_units(),

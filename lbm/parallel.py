@@ -160,8 +160,9 @@ class ParallelFluid(PlatenMotion):
     check_every : int
         Steps between global instability checks (each is one small ``Allreduce``).
     scheme : "pull" or "aa"
-        Population storage, as in :class:`lbm.solver.FluidSolver`; "aa" (in place) needs a
-        decomposition along y only (``dims = (1, N)``). See "In place" in the module notes.
+        Population storage, as in :class:`lbm.solver.FluidSolver` (whose default is "aa";
+        here "pull", which takes any blocks); "aa" (in place) needs a decomposition along y
+        only (``dims = (1, N)``, the default then). See "In place" in the module notes.
     """
 
     def __init__(self, shape, units, comm=None, dims=None, origin=(0.0, 0.0, 0.0),
