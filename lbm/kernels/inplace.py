@@ -32,9 +32,6 @@ from numba import njit, prange, uint64
 from lbm.kernels import NOALIAS, OPT
 from lbm.kernels.intrinsics import typed
 from lbm.kernels.rows import (
-    EX,
-    EY,
-    EZ,
     NROW,
     R_B1,
     R_B2,
@@ -164,34 +161,31 @@ def _cells(fs, lo, i0, i1, ob, om, omm, odd, psm):
 
 
 @njit(inline="always", **OPT)
-def _slot(z, y, x, r, nz, ny, nx):
-    """Index of ``(z, y, x) + e_r`` (periodic) minus ``x``."""
-    zs = z + EZ[r]
-    zs = nz - 1 if zs < 0 else (0 if zs == nz else zs)
-    ys = y + EY[r]
-    ys = ny - 1 if ys < 0 else (0 if ys == ny else ys)
-    xs = x + EX[r]
-    xs = nx - 1 if xs < 0 else (0 if xs == nx else xs)
-    return (zs * ny + ys) * nx + xs - x
+def _offsets(z, y, nz, ny, nx, odd):
+    """15-tuple: index of cell ``(z, y, x)``'s slot in each direction array, minus ``x``, for
+    ``0 < x < nx - 1``. Even step: the cell itself. Odd step: ``x + e_r`` in direction array
+    ``r``, periodic in y and z (written out for the ordering of :mod:`lbm.lattice`, which
+    :mod:`lbm.kernels.rows` asserts)."""
+    c = (z * ny + y) * nx
+    if not odd:
+        return (c, c, c, c, c, c, c, c, c, c, c, c, c, c, c)
+    zm, zp = (z - 1 if z > 0 else nz - 1), (z + 1 if z < nz - 1 else 0)
+    ym, yp = (y - 1 if y > 0 else ny - 1), (y + 1 if y < ny - 1 else 0)
+    pp, mp = (zp * ny + yp) * nx, (zm * ny + yp) * nx      # (e_z, e_y) = (+1, +1), (-1, +1)
+    pm, mm = (zp * ny + ym) * nx, (zm * ny + ym) * nx      # (+1, -1), (-1, -1)
+    return (c, c + 1, c - 1, (z * ny + yp) * nx, (z * ny + ym) * nx, (zp * ny + y) * nx,
+            (zm * ny + y) * nx, pp + 1, mp + 1, pm + 1, mm + 1, pp - 1, mp - 1, pm - 1, mm - 1)
 
 
 @njit(inline="always", **OPT)
-def _offsets(z, y, x, nz, ny, nx, odd):
-    """15-tuple: index of cell ``(z, y, x)``'s slot in each direction array, minus ``x``.
-
-    Even step: the cell itself. Odd step: ``x + e_r`` in direction array r, periodic.
-    """
-    if not odd:
-        c = (z * ny + y) * nx
-        return (c, c, c, c, c, c, c, c, c, c, c, c, c, c, c)
-    return (_slot(z, y, x, 0, nz, ny, nx), _slot(z, y, x, 1, nz, ny, nx),
-            _slot(z, y, x, 2, nz, ny, nx), _slot(z, y, x, 3, nz, ny, nx),
-            _slot(z, y, x, 4, nz, ny, nx), _slot(z, y, x, 5, nz, ny, nx),
-            _slot(z, y, x, 6, nz, ny, nx), _slot(z, y, x, 7, nz, ny, nx),
-            _slot(z, y, x, 8, nz, ny, nx), _slot(z, y, x, 9, nz, ny, nx),
-            _slot(z, y, x, 10, nz, ny, nx), _slot(z, y, x, 11, nz, ny, nx),
-            _slot(z, y, x, 12, nz, ny, nx), _slot(z, y, x, 13, nz, ny, nx),
-            _slot(z, y, x, 14, nz, ny, nx))
+def _wrapped(lo, x, nx):
+    """The odd-step offsets of :func:`_offsets` for the end cell ``x = 0`` or ``nx - 1``, whose
+    neighbour across the x face wraps: directions with ``e_x = -1`` (x = 0) or ``+1``."""
+    if x == 0:
+        return (lo[0], lo[1], lo[2] + nx, lo[3], lo[4], lo[5], lo[6], lo[7], lo[8], lo[9],
+                lo[10], lo[11] + nx, lo[12] + nx, lo[13] + nx, lo[14] + nx)
+    return (lo[0], lo[1] - nx, lo[2], lo[3], lo[4], lo[5], lo[6], lo[7] - nx, lo[8] - nx,
+            lo[9] - nx, lo[10] - nx, lo[11], lo[12], lo[13], lo[14])
 
 
 @njit(inline="always", **OPT)
@@ -249,7 +243,7 @@ def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, cent
             st[1] = 0.0
             st[2] = 0.0
             for y in range(window[2], window[3]):
-                row = _offsets(z, y, 1, nz, ny, nx, odd)
+                row = _offsets(z, y, nz, ny, nx, odd)
                 for xb in range(window[0], window[1], S):
                     n = min(S, window[1] - xb)
                     e0 = (z * ny + y) * nx + xb
@@ -268,7 +262,7 @@ def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, cent
                             x = 0 if seg == 1 else nx - 1
                             i0 = x - xb
                             i1 = i0 + 1 if (xb <= x < xb + n and not lo <= i0 < hi) else i0
-                            offs = _offsets(z, y, x, nz, ny, nx, odd)
+                            offs = _wrapped(row, x, nx)
                         if i1 > i0:
                             _cells(fs, _shift(offs, xb), i0, i1, ob, om, omm, odd, solid)
                     if solid:
