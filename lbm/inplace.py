@@ -1,6 +1,7 @@
 """One-grid population storage advanced in place by the AA pattern (:mod:`lbm.kernels.inplace`).
 
-Used by :class:`lbm.solver.FluidSolver` (``scheme="aa"``). Everything outside the
+Used by :class:`lbm.solver.FluidSolver` and :class:`lbm.parallel.ParallelFluid` (on each
+rank's block, ghost layers included) with ``scheme="aa"``. Everything outside the
 kernel sees the populations as the two-grid solver keeps them (``(Q, nz, ny, nx)``, the
 post-collision populations of each cell, not yet streamed): :meth:`InPlacePopulations.array`
 rebuilds that array from the stored state, :meth:`InPlacePopulations.assign` stores one.
@@ -14,7 +15,7 @@ from lbm.lattice import OPP, E, Q
 
 
 class InPlacePopulations:
-    """Shifted populations of a periodic ``(nz, ny, nx)`` lattice in one padded buffer.
+    """Shifted populations of a ``(nz, ny, nx)`` lattice (or block) in one padded buffer.
 
     ``streamed`` is False after an even step (and after :meth:`assign`): direction array
     ``OPP[q]`` holds ``C_q(x)`` at ``x``; True after an odd step: direction array ``q`` holds

@@ -1,4 +1,4 @@
-"""In-place collide-and-stream with the AA pattern (Bailey et al. 2009), fully periodic lattices.
+"""In-place collide-and-stream with the AA pattern (Bailey et al. 2009): the bulk of a lattice.
 
 One population array instead of two. Two kinds of step alternate; with ``C_q(x)`` the
 post-collision population ``q`` of cell ``x`` (what the two-grid pull kernels of
@@ -13,6 +13,9 @@ post-collision population ``q`` of cell ``x`` (what the two-grid pull kernels of
 In both, direction array ``r`` is read and written at the same index ``x + e_r`` (odd) or
 ``x`` (even) by one cell only, so a step is race-free in any order and needs no second grid:
 240 B per fp64 update with ordinary stores (no write-allocate, half the memory).
+
+Periodic on every axis; with platens (:mod:`lbm.inplace_walls`) or on a block of
+:class:`lbm.parallel.ParallelFluid`, ``window`` restricts the update to the cells it owns.
 
 The per-direction arrays are slices of one flat buffer whose stride is padded
 (:func:`direction_stride`): with strides a multiple of 4 KiB the stores of one direction
