@@ -404,8 +404,8 @@ def format_table(report: dict) -> str:
         sratio = "-" if sratio is None else f"{sratio:.2f}"
         lines.append(f"{k['name']:8} {k['precision']:5} {k['mlups']:7.1f} "
                      f"{k['bytes_per_update']:6d} {k['roofline_mlups']:8.1f} "
-                     f"{k['roofline_fraction']:5.2f} {k['dram_fraction']:5.2f} {peer:>7} {ratio:>6} "
-                     f"{scalar:>7} {sratio:>6}")
+                     f"{k['roofline_fraction']:5.2f} {k['dram_fraction']:5.2f} "
+                     f"{peer:>7} {ratio:>6} {scalar:>7} {sratio:>6}")
     if report.get("mapping"):
         m = report["mapping"]
         frac = m["mapping_fraction_of_step"]

@@ -36,7 +36,7 @@ class InPlacePopulations:
 
     def _direction(self, r):
         """Direction array ``r`` as a (nz, ny, nx) view."""
-        return self.buf[r * self.stride:r * self.stride + self.cells].reshape(self.shape)
+        return self.view()[r]
 
     def array(self):
         """The post-collision populations ``C`` as a new ``(Q, nz, ny, nx)`` array."""
@@ -70,30 +70,27 @@ class InPlacePopulations:
                 self._direction(q if self.streamed else OPP[q])[...] += increments[q]
 
     def step(self, tau, omega_m, eps, ids, centres, vels, omegas, period, acc, stats,
-             platens=None, window=None):
+             platens=None, bulk=None, window=None):
         """One time step (:func:`lbm.kernels.inplace.inplace_step`); PSM where ``eps`` covers
         cells when there are particles (``centres`` not empty), else BGK.
 
-        ``platens``: None for a periodic lattice, else ``(rect, xwall, vw, wacc)`` as in
-        :func:`lbm.walls.wall_step`: the interior of the fluid rectangle takes the bulk
-        kernel and its perimeter :func:`lbm.inplace_walls.inplace_wall_step`. ``window``
-        (``x0, x1, y0, y1``, default everything): only the cells inside it are updated (the
-        owned cells of a block of :class:`lbm.parallel.ParallelFluid`).
+        ``bulk`` and ``window`` (``x0, x1, y0, y1``, default everything): the cells the bulk
+        kernel updates, and those that are updated at all (the owned cells of a block of
+        :class:`lbm.parallel.ParallelFluid`). ``platens``: None, or ``(rect, xwall, vw,
+        wacc)`` as in :func:`lbm.walls.wall_step`; then ``bulk`` is the interior of the fluid
+        rectangle, and :func:`lbm.inplace_walls.inplace_wall_step` updates its perimeter.
         """
         nz, ny, nx = self.shape
         odd = not self.streamed
-        window = np.array([0, nx, 0, ny] if window is None else window, dtype=np.int64)
-        bulk = window.copy()
+        whole = np.array([0, nx, 0, ny], dtype=np.int64)
+        bulk = whole if bulk is None else np.asarray(bulk, dtype=np.int64)
+        window = whole if window is None else np.asarray(window, dtype=np.int64)
         if platens is not None:
             rect, xwall, vw, wacc = platens
             if self._rho_perimeter is None:
                 self._rho_perimeter = np.ones(self.shape)
             perimeter_densities(self.buf, self.stride, nz, ny, nx, self.streamed, rect, xwall,
                                 window, self._rho_perimeter)
-            interior = (rect[0] + 1, rect[1]) if xwall else (window[0], window[1])
-            bulk[0], bulk[1] = max(window[0], interior[0]), min(window[1], interior[1])
-            bulk[2], bulk[3] = max(window[2], rect[2] + 1), min(window[3], rect[3])
-            bulk[1], bulk[3] = max(bulk[0], bulk[1]), max(bulk[2], bulk[3])
         inplace_step(self.buf, self.stride, nz, ny, nx, odd, tau, omega_m, len(centres) > 0,
                      eps, ids, centres, vels, omegas, period, bulk, acc, stats)
         if platens is not None:

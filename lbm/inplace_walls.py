@@ -18,9 +18,8 @@ import numpy as np
 from numba import njit, prange
 
 from lbm.kernels import FASTMATH
-from lbm.kernels.rows import collide_bgk_row, collide_psm_row, moments_row, solid_row
 from lbm.lattice import OPP, E, Q
-from lbm.walls import bounce_back_link, pore_pressure_books
+from lbm.walls import bounce_back_link, collide_gathered_row, pore_pressure_books
 
 
 @njit(cache=True)
@@ -105,12 +104,8 @@ def _update_cells(buf, stride, nz, ny, nx, odd, rho, z, y, x0, x1, rect, xwall, 
             pulled[q, x] = bounce_back_link(q, buf[src], buf[own], rho[z, y, x], y, x, rect,
                                             xwall, vw, wacc)
         pore_pressure_books(eps, z, y, x, rect, xwall, rho[z, y, x], wacc)
-    moments_row(pulled, x0, x1, mom)
-    if solid_row(eps, ids, z, y, x0, x1, mom, tau, centres, vels, omegas, period, sol, acc,
-                 chunk, x0, x1):
-        collide_psm_row(pulled, x0, x1, mom, sol, 1.0 / tau, omega_m, out, 0, 0)
-    else:
-        collide_bgk_row(pulled, x0, x1, mom, 1.0 / tau, omega_m, out, 0, 0)
+    collide_gathered_row(pulled, z, y, x0, x1, tau, omega_m, eps, ids, centres, vels, omegas,
+                         period, mom, sol, acc, chunk, out, 0, 0)
     for x in range(x0, x1):
         for q in range(Q):   # stored where the next step reads it: the layout flips
             buf[_own_slot(q, z, y, x, nz, ny, nx, stride, odd)] = out[q, 0, 0, x]

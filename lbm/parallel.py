@@ -95,12 +95,20 @@ import time
 import numpy as np
 
 from lbm.diagnostics import LatticeInstability, check_stats
-from lbm.fields import body_force_increments, moments, set_equilibrium
+from lbm.fields import moments, set_equilibrium
 from lbm.inplace import InPlacePopulations
 from lbm.lattice import CS2, OPP, E, Q
 from lbm.platen_motion import PlatenMotion
 from lbm.solids import map_spheres
-from lbm.solver import _WALLS, FORCE_CHUNKS, MAGIC, collide_stream, particles_to_lu, threads_for
+from lbm.solver import (
+    _WALLS,
+    FORCE_CHUNKS,
+    MAGIC,
+    collide_stream,
+    collide_stream_in_place,
+    particles_to_lu,
+    threads_for,
+)
 from lbm.walls import move_rectangle
 
 _PRECISIONS = {"fp64": np.float64, "fp32": np.float32}
@@ -438,17 +446,24 @@ class ParallelFluid(PlatenMotion):
     def _step(self, n):
         ts = self.time_split
         for _ in range(n):
-            if self.scheme == "aa":
-                self._step_in_place()
-            else:
+            # in place: an odd step between the two exchanges of the module notes, an even
+            # one without any
+            odd = self.scheme == "aa" and not self._inplace.streamed
+            if self.scheme == "pull":
                 self.exchange(self._f)
+            elif odd:
+                self.exchange(self._inplace.view(), mode="aa_forward")
             t0 = time.perf_counter()
             if self.scheme == "pull":
                 collide_stream(self, self.n_particles > 0,
                                self._force_box() if self.n_particles else None,
                                self._rect - self._shift)
+            else:
+                collide_stream_in_place(self, self._force_box(), self._rect - self._shift)
+            ts["kernel"] += time.perf_counter() - t0
+            if odd:
+                self.exchange(self._inplace.view(), mode="aa_reverse")
             t1 = time.perf_counter()
-            ts["kernel"] += t1 - t0
             if self.n_particles or self.walls:
                 self._fold_forces()
             if self.walls:
@@ -459,25 +474,6 @@ class ParallelFluid(PlatenMotion):
             if self.check_every > 0 and self.step_count % self.check_every == 0:
                 self._check()
             ts["check"] += time.perf_counter() - t2
-
-    def _step_in_place(self):
-        """One in-place step on the owned cells: an odd step between the two exchanges of
-        the module notes ("In place"), an even one without any."""
-        odd = not self._inplace.streamed
-        view = self._inplace.view()
-        if odd:
-            self.exchange(view, mode="aa_forward")
-        t0 = time.perf_counter()
-        platens = (self._rect - self._shift, "x" in self.walls, self._wall_velocity(),
-                   self._wacc) if self.walls else None
-        self._inplace.step(self.units.tau, self._omega_m, self._eps, self._ids, self._centres,
-                           self._vels, self._omegas, self._period, self._acc, self._stats,
-                           platens, self._window)
-        if self._body_force.any():
-            self._inplace.add_to_directions(body_force_increments(self._body_force))
-        self.time_split["kernel"] += time.perf_counter() - t0
-        if odd:
-            self.exchange(view, mode="aa_reverse")
 
     def _fold_forces(self):
         """Fold this rank's image sums into its particles; the sum over ranks is taken when
@@ -503,9 +499,9 @@ class ParallelFluid(PlatenMotion):
         return self._particle_force
 
     def _force_box(self):
-        """``x0, x1, y0, y1`` (local) of the cells whose forces the bulk kernel sums: the
-        owned cells inside the fluid rectangle's interior (the perimeter is the wall pass's,
-        as in :class:`lbm.solver.FluidSolver`)."""
+        """``x0, x1, y0, y1`` (local) of the cells whose forces the bulk kernel sums (and all
+        the in-place bulk kernel updates): the owned cells inside the fluid rectangle's
+        interior (the perimeter is the wall pass's, as in :class:`lbm.solver.FluidSolver`)."""
         nx, ny, _ = self.shape
         i0, i1, j0, j1 = self._rect
         box = np.array([i0 + 1, i1, j0 + 1, j1]) if self.walls else np.array([0, nx, 0, ny])

@@ -93,6 +93,20 @@ def collide_stream(lattice, solids: bool, force_box, rect) -> None:
     lattice._f, lattice._g = lattice._g, lattice._f
 
 
+def collide_stream_in_place(lattice, bulk, rect) -> None:
+    """The in-place twin of :func:`collide_stream` (``lattice._inplace``, :mod:`lbm.inplace`):
+    the bulk kernel on the ``bulk`` cells (the interior of the fluid rectangle, where it also
+    sums the particle forces), the platens' perimeter pass on the cells of
+    ``lattice._window``, the body force."""
+    platens = (rect, "x" in lattice.walls, lattice._wall_velocity(),
+               lattice._wacc) if lattice.walls else None
+    lattice._inplace.step(lattice.units.tau, lattice._omega_m, lattice._eps, lattice._ids,
+                          lattice._centres, lattice._vels, lattice._omegas, lattice._period,
+                          lattice._acc, lattice._stats, platens, bulk, lattice._window)
+    if lattice._body_force.any():
+        lattice._inplace.add_to_directions(body_force_increments(lattice._body_force))
+
+
 class FluidSolver(PlatenMotion):
     """D3Q15 lattice-Boltzmann fluid with partially saturated spheres and platens.
 
@@ -220,12 +234,10 @@ class FluidSolver(PlatenMotion):
         rho = np.broadcast_to(np.asarray(density_lu, float), (nz, ny, nx))
         vel = np.broadcast_to(self.units.velocity_to_lu(np.asarray(velocity_si, float)),
                               (nz, ny, nx, 3))
-        rho, vel = np.ascontiguousarray(rho), np.ascontiguousarray(vel)
-        if self.scheme == "pull":
-            set_equilibrium(self._f, rho, vel)
-        else:
-            f = np.empty((Q, nz, ny, nx), _PRECISIONS[self.precision])
-            set_equilibrium(f, rho, vel)
+        f = self._f if self.scheme == "pull" else np.empty((Q, nz, ny, nx),
+                                                          _PRECISIONS[self.precision])
+        set_equilibrium(f, np.ascontiguousarray(rho), np.ascontiguousarray(vel))
+        if self.scheme == "aa":
             self._inplace.assign(f)
 
     # ---- time stepping ---------------------------------------------------------------------
@@ -240,8 +252,9 @@ class FluidSolver(PlatenMotion):
             self._step(n)
 
     def _force_box(self):
-        """``x0, x1, y0, y1``: the cells whose particle forces the bulk pull kernel sums (the
-        interior of the fluid rectangle; its perimeter is the wall pass's)."""
+        """``x0, x1, y0, y1``: the cells whose particle forces the bulk kernel sums (the
+        interior of the fluid rectangle; its perimeter is the wall pass's), which are also
+        all the in-place bulk kernel updates."""
         nx, ny, _ = self.shape
         i0, i1, j0, j1 = self._rect
         if not self.walls:
@@ -253,13 +266,7 @@ class FluidSolver(PlatenMotion):
         for _ in range(n):
             t0 = time.perf_counter()
             if self.scheme == "aa":
-                platens = (self._rect, "x" in self.walls, self._wall_velocity(),
-                           self._wacc) if self.walls else None
-                self._inplace.step(self.units.tau, self._omega_m, self._eps, self._ids,
-                                   self._centres, self._vels, self._omegas, self._period,
-                                   self._acc, self._stats, platens)
-                if self._body_force.any():
-                    self._inplace.add_to_directions(body_force_increments(self._body_force))
+                collide_stream_in_place(self, self._force_box(), self._rect)
             else:
                 collide_stream(self, len(self._centres) > 0, self._force_box(), self._rect)
             t1 = time.perf_counter()

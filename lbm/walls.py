@@ -181,12 +181,22 @@ def _update_range(f, g, z, y, x0, x1, rect, xwall, vw, tau, omega_m, eps, ids, c
                   omegas, period, buf, mom, sol, acc, chunk, wacc):
     for x in range(x0, x1):
         _gather_cell_walls(f, z, y, x, rect, xwall, vw, eps, buf, wacc)
+    collide_gathered_row(buf, z, y, x0, x1, tau, omega_m, eps, ids, centres, vels, omegas,
+                         period, mom, sol, acc, chunk, g, z, y)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def collide_gathered_row(buf, z, y, x0, x1, tau, omega_m, eps, ids, centres, vels, omegas,
+                         period, mom, sol, acc, chunk, out, oz, oy):
+    """Collide the gathered incoming populations ``buf[:, x0:x1]`` of the perimeter cells
+    ``(z, y, x0:x1)`` (PSM where a particle covers them, with their forces into
+    ``acc[chunk]``, else BGK) into ``out[:, oz, oy, x0:x1]``."""
     moments_row(buf, x0, x1, mom)
     if solid_row(eps, ids, z, y, x0, x1, mom, tau, centres, vels, omegas, period, sol, acc,
                  chunk, x0, x1):
-        collide_psm_row(buf, x0, x1, mom, sol, 1.0 / tau, omega_m, g, z, y)
+        collide_psm_row(buf, x0, x1, mom, sol, 1.0 / tau, omega_m, out, oz, oy)
     else:
-        collide_bgk_row(buf, x0, x1, mom, 1.0 / tau, omega_m, g, z, y)
+        collide_bgk_row(buf, x0, x1, mom, 1.0 / tau, omega_m, out, oz, oy)
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)

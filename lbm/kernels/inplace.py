@@ -51,6 +51,7 @@ from lbm.kernels.rows import (
     _psm15,
     block_has_solid,
     force_block,
+    inverse_period,
     solid_block,
     stats_block,
 )
@@ -230,10 +231,7 @@ def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, cent
     om = typed(omega, buf)
     omm = typed(omega_m, buf)
     tm = tau - 0.5
-    iperiod = np.zeros(3)
-    for a in range(3):
-        if period[a] > 0.0:
-            iperiod[a] = 1.0 / period[a]
+    iperiod = inverse_period(period)
     epsf = eps.reshape(-1)
     idsf = ids.reshape(-1)
     acc[:] = 0.0

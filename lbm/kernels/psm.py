@@ -16,6 +16,7 @@ from lbm.kernels.rows import (
     block_has_solid,
     collide_block,
     force_block,
+    inverse_period,
     row_offsets,
     solid_block,
     stats_block,
@@ -58,10 +59,7 @@ def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, force_
     nz, ny, nx = f.shape[1], f.shape[2], f.shape[3]
     omega = 1.0 / tau
     tm = tau - 0.5
-    iperiod = np.zeros(3)
-    for a in range(3):
-        if period[a] > 0.0:
-            iperiod[a] = 1.0 / period[a]
+    iperiod = inverse_period(period)
     ff = f.reshape(-1)
     gg = g.reshape(-1)
     stream = g.nbytes >= STREAM_MIN_BYTES

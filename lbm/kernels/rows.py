@@ -655,6 +655,16 @@ def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, per
             x = end
 
 
+@njit(**OPT)
+def inverse_period(period):
+    """(3,) ``1 / period`` on the periodic axes, 0 where ``period`` is 0 (not periodic)."""
+    iperiod = np.zeros(3)
+    for a in range(3):
+        if period[a] > 0.0:
+            iperiod[a] = 1.0 / period[a]
+    return iperiod
+
+
 @njit(inline="always", **OPT)
 def _min_image(rx, ry, rz, period, iperiod):
     """Minimum image of ``r`` on the periodic axes (``iperiod = 1/period``, 0 if not periodic)."""

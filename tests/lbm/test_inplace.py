@@ -14,8 +14,10 @@ UNITS = UnitConverter.from_tau(dx=0.123e-6, nu=1.12e-6, rho=1000.0, tau=0.8)
 DX = UNITS.dx
 # 1100 cells along x: more than one row block (lbm.kernels.rows.S) per row
 SHAPE = (1100, 5, 4)
-#: largest |difference| allowed between the schemes, relative to max |f|: a few roundings of
-#: the storage type (the two schemes compile the same cell code into different loops)
+#: largest |difference| allowed between the schemes, relative to the largest value compared
+#: (populations, forces, pore pressures, mass; momentum: relative to sum |rho u|): a few
+#: roundings of the storage type (the two schemes compile the same cell code into different
+#: loops). Measured: at most 3.1e-15 (fp64) and 1.4e-7 (fp32)
 ROUNDING = {"fp64": 1e-13, "fp32": 1e-5}
 
 
@@ -49,9 +51,11 @@ def test_in_place_steps_equal_the_pull_steps(precision, spheres):
         assert np.abs(f_aa.astype(np.float64) - f_pull).max() <= ROUNDING[precision] * scale
         if spheres:
             fa, fp = aa.particle_forces_si(), pull.particle_forces_si()
-            assert np.abs(fa - fp).max() <= 1e3 * ROUNDING[precision] * np.abs(fp).max()
+            assert np.abs(fa - fp).max() <= ROUNDING[precision] * np.abs(fp).max()
+        rho = pull.density_lu()[..., None]
+        momentum_l1 = np.abs(rho * pull.units.velocity_to_lu(pull.velocity_si())).sum()
         np.testing.assert_allclose(aa.fluid_momentum_lu(), pull.fluid_momentum_lu(),
-                                   rtol=0, atol=1e3 * ROUNDING[precision])
+                                   rtol=0, atol=ROUNDING[precision] * momentum_l1)
 
 
 @pytest.mark.parametrize("streamed", [False, True])
@@ -110,8 +114,8 @@ def test_in_place_platens_equal_the_pull_platens(precision, walls):
             a, b = getattr(aa, name)(), getattr(pull, name)()
             known = np.isfinite(b)      # no x platens with walls "y": their pore pressure is NaN
             assert np.array_equal(np.isfinite(a), known), name
-            assert np.abs(a[known] - b[known]).max() <= 1e3 * tol * np.abs(b[known]).max(), name
-        assert abs(aa.fluid_mass_lu() - pull.fluid_mass_lu()) <= 1e3 * tol * pull.fluid_mass_lu()
+            assert np.abs(a[known] - b[known]).max() <= tol * np.abs(b[known]).max(), name
+        assert abs(aa.fluid_mass_lu() - pull.fluid_mass_lu()) <= tol * pull.fluid_mass_lu()
     assert not np.array_equal(pull._rect, rect0)     # the platens did cross nodes
 
 
