@@ -3,7 +3,15 @@
 import numpy as np
 from numba import njit, prange
 
-from lbm.kernels.rows import NROW, OPT, S, collide_block, row_offsets, stats_block, store_block
+from lbm.kernels.rows import (
+    OPT,
+    S,
+    collide_block,
+    row_buffer,
+    row_offsets,
+    stats_block,
+    store_block,
+)
 from lbm.kernels.stores import LINE_BYTES, STREAM_MIN_BYTES, flush_rows, line_offset
 from lbm.lattice import Q
 
@@ -37,7 +45,7 @@ def bgk_step(f, g, omega, omega_m, stats):
     stream = g.nbytes >= STREAM_MIN_BYTES
     off = line_offset(gg)
     for z in prange(nz):
-        ob = np.empty(NROW * S, f.dtype)
+        ob = row_buffer(f)
         offs = np.empty(Q, np.int64)
         wrap = np.empty(Q, np.int64)
         base = np.empty(Q, np.int64)

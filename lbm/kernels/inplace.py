@@ -35,7 +35,6 @@ from numba import njit, prange, uint64
 from lbm.kernels import NOALIAS, OPT
 from lbm.kernels.intrinsics import typed
 from lbm.kernels.rows import (
-    NROW,
     R_B1,
     R_B2,
     R_BT,
@@ -52,6 +51,7 @@ from lbm.kernels.rows import (
     block_has_solid,
     force_block,
     inverse_period,
+    row_buffer,
     solid_block,
     stats_block,
 )
@@ -237,7 +237,7 @@ def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, cent
     acc[:] = 0.0
     nchunk = acc.shape[0]
     for c in prange(nchunk):
-        ob = np.empty(NROW * S, buf.dtype)
+        ob = row_buffer(buf)
         for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
             st = stats[z]
             st[0] = np.inf

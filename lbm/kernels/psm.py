@@ -10,13 +10,13 @@ import numpy as np
 from numba import njit, prange
 
 from lbm.kernels.rows import (
-    NROW,
     OPT,
     S,
     block_has_solid,
     collide_block,
     force_block,
     inverse_period,
+    row_buffer,
     row_offsets,
     solid_block,
     stats_block,
@@ -70,7 +70,7 @@ def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, force_
     acc[:] = 0.0
     nchunk = acc.shape[0]
     for c in prange(nchunk):
-        ob = np.empty(NROW * S, f.dtype)
+        ob = row_buffer(f)
         offs = np.empty(Q, np.int64)
         wrap = np.empty(Q, np.int64)
         base = np.empty(Q, np.int64)

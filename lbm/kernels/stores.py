@@ -12,7 +12,7 @@ the line): the kernels use them when ``g`` has at least :data:`STREAM_MIN_BYTES`
 
 from numba import njit, uint64
 
-from lbm.kernels import ROW
+from lbm.kernels import OPT, ROW
 from lbm.kernels.intrinsics import LINE_BYTES, fence
 
 #: smallest population grid (bytes) written with streaming stores; twice the 32 MiB L3 of the
@@ -24,6 +24,18 @@ STREAM_MIN_BYTES = 1 << 26
 def line_offset(a):
     """Position of ``a[0]`` inside its 64-byte line, in elements."""
     return (a.ctypes.data % LINE_BYTES) // a.itemsize
+
+
+@njit(**OPT)
+def on_line(raw, n):
+    """``raw[k : k + n]`` for the first ``k`` at which an element starts a 64-byte line (``raw``
+    needs ``n + 64 B / item`` elements). numpy and numba start large arrays 16 or 32 bytes into
+    a line; a buffer whose rows are whole lines then has every vector access split across two
+    lines (the in-place BGK fp64 step at 160^3: 120-134 MLUPS with both of its buffers where
+    the heap put them, 154-156 with both on lines, measured in one process)."""
+    line = LINE_BYTES // raw.itemsize
+    k = (line - line_offset(raw)) % line
+    return raw[k:k + n]
 
 
 @njit(**ROW)
