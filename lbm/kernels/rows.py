@@ -255,14 +255,16 @@ def collide_psm_row(buf, x0, x1, mom, sol, omega, omega_m, out, z, y):
 # * Stores go to ONE flat row buffer at the compile-time row stride ``S`` (rows of a 2-D array
 #   sit at a run-time stride: "unsafe dependent memory operations"); then one plain copy loop
 #   per direction writes ``g``. ``S`` is not a multiple of 512 doubles (4 KiB): 15 rows 8 KiB
-#   apart alias in the L1 sets (1024 -> 1032: 9.9 -> 4.2 ns/cell for the collision).
+#   apart alias in the L1 sets (1024 -> 1032: 9.9 -> 4.2 ns/cell for the collision). It is a
+#   multiple of 16, so that every row of the buffer starts on a 64-byte line in fp32 as well as
+#   fp64 (:func:`row_buffer`; 1032 -> 1040: in-place fp32 BGK / PSM at 160^3 +5% / +4%).
 # * Indices are cast to ``uint64``: numba wraps negative signed indices, which turns the loads
 #   into gathers.
 # * The 15 pulled populations are read straight from ``f`` at per-row offsets (no gather
 #   copy); the two end cells of a row, whose x neighbour wraps, take a second one-cell pass.
 # * Each cell is computed fully unrolled over the 15 directions.
 
-S = 1032
+S = 1040
 #: rows of the flat row buffer: populations 0..14, then the cell moments, then PSM solid data
 R_RHO, R_UX, R_UY, R_UZ, R_U2 = 15, 16, 17, 18, 19
 R_BT, R_B1, R_V1, R_B2, R_V2 = 20, 21, 22, 25, 26  # R_V1/R_V2: x, y, z in three rows each
