@@ -124,3 +124,29 @@ def test_default_scheme_and_bad_scheme():
     assert FluidSolver((8, 8, 4), UNITS, scheme="pull").scheme == "pull"
     with pytest.raises(ValueError, match="scheme"):
         FluidSolver((8, 8, 4), UNITS, walls=False, scheme="esoteric")
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_buffers_start_on_a_cache_line(dtype):
+    """Invariant: the in-place buffer, every direction array in it, the kernels' row buffer and
+    every row in it, and the slice ``on_line`` takes from any raw array start on a 64-byte line
+    (numpy starts large arrays 16 bytes in)."""
+    from numba import njit
+
+    from lbm.kernels.intrinsics import LINE_BYTES
+    from lbm.kernels.rows import NROW, S, row_buffer
+    from lbm.kernels.stores import on_line
+
+    pops = InPlacePopulations((8, 6, 40), dtype)
+    item = np.dtype(dtype).itemsize
+    assert pops.buf.ctypes.data % LINE_BYTES == 0
+    assert pops.buf.size == Q * pops.stride and (pops.stride * item) % LINE_BYTES == 0
+    raw = np.zeros(1000 + LINE_BYTES // item, dtype)
+    for start in range(LINE_BYTES // item):
+        tail = raw[start:]
+        part = on_line(tail, 1000 - start)
+        assert part.ctypes.data % LINE_BYTES == 0 and part.size == 1000 - start
+        assert 0 <= part.ctypes.data - tail.ctypes.data < LINE_BYTES
+    ob = njit(lambda like: row_buffer(like))(pops.buf)
+    assert ob.dtype == dtype and ob.size == NROW * S
+    assert ob.ctypes.data % LINE_BYTES == 0 and (S * item) % LINE_BYTES == 0
