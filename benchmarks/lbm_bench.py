@@ -10,7 +10,9 @@ What one run does, in this order (nothing is compared across runs):
    the solver's ``'kernel'`` time;
 3. times the peer, lbmpy 2.0 SRT and PSM, same grid, same threads (:mod:`benchmarks.lbmpy_peer`),
    its repetitions interleaved with ours so that load from elsewhere hits both sides of a ratio;
-4. computes bytes per update, roofline fractions and peer ratios (:mod:`benchmarks.roofline`);
+4. computes bytes per update, roofline fractions and peer ratios (:mod:`benchmarks.roofline`):
+   the ratio of the best repetitions, and the ratio within each interleaved pair of repetitions
+   (``peer_ratio_per_repetition``, the ``pairs`` column: its spread is the run's noise);
 5. measures the cost of mapping 10,000 paper-sized spheres onto an 825 x 825 x 16 lattice as a
    fraction of one PSM step on that lattice (default, in-place scheme).
 
@@ -160,6 +162,8 @@ def _measure(kind, prec, shape, threads, args, solid) -> tuple[dict, dict]:
     for runner in runners.values():
         runner.run(2)
     best_ours, best_peer = {}, {}
+    reps_ours = {scheme: [] for scheme in SCHEMES}
+    reps_peer = {name: [] for name in runners}
     for _ in range(args.repetitions):
         for scheme in SCHEMES:
             if "error" in mine[scheme]:
@@ -170,19 +174,22 @@ def _measure(kind, prec, shape, threads, args, solid) -> tuple[dict, dict]:
                 mine[scheme]["error"] = str(err)
             else:
                 rep = ours.summarise(cells, args.steps, wall, phases)
+                reps_ours[scheme].append(rep["mlups"])
                 if scheme not in best_ours or rep["mlups"] > best_ours[scheme]["mlups"]:
                     best_ours[scheme] = rep
         for name, runner in runners.items():
             t = runner.run(args.steps)
+            reps_peer[name].append(lbmpy_peer.summarise(cells, args.steps, *t)["mlups"])
             if name not in best_peer or t[0] < best_peer[name][0]:
                 best_peer[name] = t
     for scheme in SCHEMES:
         if scheme in best_ours and "error" not in mine[scheme]:
-            mine[scheme].update(best_ours[scheme])
+            mine[scheme].update(best_ours[scheme], mlups_per_repetition=reps_ours[scheme])
     peers = {}
     for name, runner in runners.items():
         runner.check_finite(f"{PEER_KIND[kind]} {prec}")
-        peers[name] = lbmpy_peer.summarise(cells, args.steps, *best_peer[name])
+        peers[name] = {**lbmpy_peer.summarise(cells, args.steps, *best_peer[name]),
+                       "mlups_per_repetition": reps_peer[name]}
     del solvers, runners
     gc.collect()
     return mine, peers
@@ -265,8 +272,7 @@ def run(args) -> dict:
             mine, peers = _measure(kind, prec, shape, threads, args, solid)
             for scheme in SCHEMES:
                 entry = _our_entry(kind, scheme, prec, mine[scheme], bw["copy_gb_s"], cells)
-                entry.update(_peer_entry(kind, prec, peers, bw["copy_gb_s"],
-                                         mine[scheme]["mlups"]))
+                entry.update(_peer_entry(kind, prec, peers, bw["copy_gb_s"], mine[scheme]))
                 kernels.append(entry)
     report["kernels"] = kernels
     if not args.no_mapping:
@@ -279,7 +285,9 @@ def run(args) -> dict:
     report["conventions"] = {
         "mlups": "cells * steps / seconds / 1e6; ours: solver.time_split['kernel'], peer: kernel "
                  "call only (ghost copy apart); ours and peer repetitions interleaved, best of "
-                 "each after 2 warm-up steps",
+                 "each after 2 warm-up steps; mlups_per_repetition: every repetition",
+        "peer_ratio": "best of ours / best of the peer; peer_ratio_per_repetition: ours / peer "
+                      "within each interleaved pair of repetitions (its spread is the noise)",
         "bandwidth_gb_s": "numba prange copy with ordinary stores, (bytes read + written) / s, "
                           "best of 10, arrays of bandwidth.array_bytes each",
         "bytes_per_update": "STREAM convention like the bandwidth: 15 pdfs read + 15 written "
@@ -322,23 +330,33 @@ def _our_entry(kind: str, scheme: str, prec: str, mine: dict, bandwidth_gb_s: fl
              "roofline_fraction": _ratio(mine["mlups"], roof),
              "streaming_stores": bool(streaming), "dram_bytes_per_update": dram_bytes,
              "dram_fraction": dram_fraction(mine["mlups"], dram_bytes, bandwidth_gb_s),
-             "seconds_per_step": mine["seconds_per_step"]}
+             "seconds_per_step": mine["seconds_per_step"],
+             "mlups_per_repetition": mine.get("mlups_per_repetition", [])}
     for key in ("bed", "error"):
         if key in mine:
             entry[key] = mine[key]
     return entry
 
 
-def _peer_entry(kind: str, prec: str, peers: dict, bandwidth_gb_s: float, our_mlups) -> dict:
-    """Peer fields of a kernel entry (bgk <-> lbmpy srt, psm <-> lbmpy psm); None if no peer."""
+def _peer_entry(kind: str, prec: str, peers: dict, bandwidth_gb_s: float, mine: dict) -> dict:
+    """Peer fields of a kernel entry (bgk <-> lbmpy srt, psm <-> lbmpy psm); None if no peer.
+
+    ``peer_ratio`` is the ratio of the two best repetitions; ``peer_ratio_per_repetition`` the
+    ratio within each interleaved pair (ours, then the peer right after), whose spread shows
+    how much the machine's load moved the numbers during the run.
+    """
     if "peer" not in peers:
         return {"peer_mlups": None, "peer_ratio": None}
+    our_mlups = mine["mlups"]
     peer_kind = PEER_KIND[kind]
     res = peers["peer"]
     extra = _peer_psm_extra(prec) if peer_kind == "psm" else {}
     nbytes = population_bytes(prec, write_allocate=False) + sum(extra.values())
     out = {"peer_name": f"lbmpy {peer_kind}", "peer_mlups": res["mlups"],
            "peer_ratio": _ratio(our_mlups, res["mlups"]),
+           # ours stops at a LatticeInstability: pairs up to there
+           "peer_ratio_per_repetition": [a / b for a, b in zip(
+               mine.get("mlups_per_repetition", []), res["mlups_per_repetition"], strict=False)],
            "peer_mlups_with_ghost_copy": res["mlups_with_ghost_copy"],
            "peer_bytes_per_update": nbytes,
            "peer_roofline_fraction": res["mlups"] / roofline_mlups(bandwidth_gb_s, nbytes),
@@ -390,10 +408,12 @@ def format_table(report: dict) -> str:
              f"(memcpy {report['bandwidth']['memcpy_gb_s']:.1f})",
              f"{'kernel':8} {'prec':5} {'MLUPS':>7} {'B/upd':>6} {'roofline':>8} {'frac':>5} "
              f"{'dram':>5} "
-             f"{'peer':>7} {'ratio':>6} {'scalar':>7} {'ratio':>6}"]
+             f"{'peer':>7} {'ratio':>6} {'pairs':>9} {'scalar':>7} {'ratio':>6}"]
     for k in report["kernels"]:
         peer = "-" if k["peer_mlups"] is None else f"{k['peer_mlups']:.1f}"
         ratio = "-" if k["peer_ratio"] is None else f"{k['peer_ratio']:.2f}"
+        pairs = k.get("peer_ratio_per_repetition") or []
+        pairs = f"{min(pairs):.2f}-{max(pairs):.2f}" if pairs else "-"
         if k["mlups"] is None:
             lines.append(f"{k['name']:8} {k['precision']:5} not timed: {k.get('error')}"
                          f" (peer {peer} MLUPS)")
@@ -405,7 +425,7 @@ def format_table(report: dict) -> str:
         lines.append(f"{k['name']:8} {k['precision']:5} {k['mlups']:7.1f} "
                      f"{k['bytes_per_update']:6d} {k['roofline_mlups']:8.1f} "
                      f"{k['roofline_fraction']:5.2f} {k['dram_fraction']:5.2f} "
-                     f"{peer:>7} {ratio:>6} {scalar:>7} {sratio:>6}")
+                     f"{peer:>7} {ratio:>6} {pairs:>9} {scalar:>7} {sratio:>6}")
     if report.get("mapping"):
         m = report["mapping"]
         frac = m["mapping_fraction_of_step"]

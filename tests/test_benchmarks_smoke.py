@@ -19,7 +19,7 @@ KERNEL_KEYS = {"name", "precision", "mlups", "bytes_per_update", "roofline_fract
 
 def test_bench_lbm_json_has_the_report_keys(capsys):
     code = main(["--json", "--shape", "16", "--no-peer", "--precisions", "fp64",
-                 "--steps", "1", "--repetitions", "1",
+                 "--steps", "1", "--repetitions", "2",
                  "--bandwidth-bytes", "8000000", "--mapping-shape", "48x48x16",
                  "--mapping-spheres", "20"])
     report = json.loads(capsys.readouterr().out)
@@ -33,6 +33,23 @@ def test_bench_lbm_json_has_the_report_keys(capsys):
         assert k["scheme"] == ("pull" if k["name"].endswith("_pull") else "aa")
         assert k["bytes_per_update"] == {"fp64": 240, "fp32": 120}[k["precision"]] + (
             16 if k["name"].startswith("psm") else 0)
+        assert len(k["mlups_per_repetition"]) == 2
+        assert max(k["mlups_per_repetition"]) == pytest.approx(k["mlups"], rel=1e-12)
+
+
+def test_peer_ratio_per_repetition_pairs_each_repetition_with_the_peers_next_one():
+    # pure logic of the report (lbmpy is an optional extra): pair i = ours[i] / peer[i]
+    from benchmarks.lbm_bench import _peer_entry
+
+    peers = {"peer": {"mlups": 50.0, "mlups_with_ghost_copy": 45.0,
+                      "mlups_per_repetition": [40.0, 50.0, 25.0]}}
+    mine = {"mlups": 120.0, "mlups_per_repetition": [100.0, 120.0, 50.0]}
+    out = _peer_entry("bgk", "fp64", peers, 30.0, mine)
+    assert out["peer_ratio"] == pytest.approx(2.4)
+    assert out["peer_ratio_per_repetition"] == pytest.approx([2.5, 2.4, 2.0])
+    stopped = _peer_entry("psm", "fp64", peers, 30.0, {"mlups": 100.0,
+                                                        "mlups_per_repetition": [100.0]})
+    assert stopped["peer_ratio_per_repetition"] == pytest.approx([2.5])
 
 
 COUPLED_RUN_KEYS = {"ranks", "seconds_per_step", "lbm_steps_per_s", "step_time_split",
