@@ -145,6 +145,18 @@ def _insert_row(eps, ids, z, y, xlo, m, nx, xperiodic, frac, p):
     return two
 
 
+@njit(inline="always")
+def _clear_row(eps, ids, z, y):
+    """Empty both slots of row ``(z, y)``. Rows are cleared just before their first insertion
+    (then still in cache), not all at once: clearing a whole plane first wrote 4 arrays of it
+    out to memory and read them back during the insertions (825x825x16 lattice, 10,000
+    spheres: 68 ms against 84 ms)."""
+    eps[0, z, y] = 0.0
+    eps[1, z, y] = 0.0
+    ids[0, z, y] = -1
+    ids[1, z, y] = -1
+
+
 @njit(parallel=True, cache=True, fastmath=FASTMATH, error_model="numpy")
 def map_spheres(centres, radii, periodic, eps, ids):
     """Fill the covering fractions and particle indices of every cell.
@@ -172,8 +184,7 @@ def map_spheres(centres, radii, periodic, eps, ids):
     order = np.argsort(centres[:, 1] * nx + centres[:, 0])
     rmax = radii.max() if n > 0 else 0.0
     for z in prange(nz):
-        eps[:, z] = 0.0
-        ids[:, z] = -1
+        fresh = np.ones(ny, np.bool_)  # rows not cleared yet (see _clear_row)
         two = np.zeros(ny, np.bool_)  # rows with a second slot: only they may need renormalising
         frac = np.empty((2 * int(rmax + _HALF_DIAG) + 3 + _CHUNK) // _CHUNK * _CHUNK)
         for k in range(n):
@@ -203,10 +214,15 @@ def map_spheres(centres, radii, periodic, eps, ids):
                 xlo = int(math.ceil(centres[p, 0] - rx))
                 xhi = int(math.floor(centres[p, 0] + rx))
                 m = xhi - xlo + 1
+                if fresh[y]:
+                    _clear_row(eps, ids, z, y)
+                    fresh[y] = False
                 _row_fractions(dy, dz, r, centres[p, 0], xlo, m, frac)
                 if _insert_row(eps, ids, z, y, xlo, m, nx, periodic[0], frac, p):
                     two[y] = True
         for y in range(ny):
+            if fresh[y]:
+                _clear_row(eps, ids, z, y)
             if not two[y]:
                 continue
             for x in range(nx):
