@@ -11,8 +11,7 @@ import numpy as np
 
 from lbm.inplace_walls import inplace_wall_step, perimeter_densities
 from lbm.kernels.inplace import direction_stride, inplace_step
-from lbm.kernels.intrinsics import LINE_BYTES
-from lbm.kernels.stores import on_line
+from lbm.kernels.stores import full_on_line
 from lbm.lattice import OPP, E, Q
 
 
@@ -28,8 +27,7 @@ class InPlacePopulations:
         self.shape = tuple(int(n) for n in shape_zyx)
         self.cells = int(np.prod(self.shape))
         self.stride = direction_stride(self.cells, np.dtype(dtype).itemsize)
-        item = np.dtype(dtype).itemsize
-        self.buf = on_line(np.zeros(Q * self.stride + LINE_BYTES // item, dtype), Q * self.stride)
+        self.buf = full_on_line((Q * self.stride,), dtype, 0)
         self.streamed = False
         self._rho_perimeter = None   # densities of the platens' perimeter cells, per step
 

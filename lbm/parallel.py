@@ -97,6 +97,7 @@ import numpy as np
 from lbm.diagnostics import LatticeInstability, check_stats
 from lbm.fields import moments, set_equilibrium
 from lbm.inplace import InPlacePopulations
+from lbm.kernels.stores import full_on_line
 from lbm.lattice import CS2, OPP, E, Q
 from lbm.platen_motion import PlatenMotion
 from lbm.solids import map_spheres
@@ -233,11 +234,11 @@ class ParallelFluid(PlatenMotion):
         if scheme == "aa":
             self._inplace = InPlacePopulations((nz, lny, lnx), dtype)
         else:
-            self._f = np.zeros((Q, nz, lny, lnx), dtype)
-            self._g = np.zeros_like(self._f)
+            self._f = full_on_line((Q, nz, lny, lnx), dtype, 0)
+            self._g = full_on_line((Q, nz, lny, lnx), dtype, 0)
         self._dtype = np.dtype(dtype)
-        self._eps = np.zeros((2, nz, lny, lnx), np.float32)
-        self._ids = np.full((2, nz, lny, lnx), -1, np.int32)
+        self._eps = full_on_line((2, nz, lny, lnx), np.float32, 0)
+        self._ids = full_on_line((2, nz, lny, lnx), np.int32, -1)
         self._stats = np.zeros((nz, 3))
         # periodic (minimum image) only along whole axes without platens
         self._period = np.array([0.0 if px > 1 or "x" in self.walls else nx,

@@ -26,6 +26,7 @@ from lbm.fields import add_body_force, body_force_increments, moments, set_equil
 from lbm.inplace import InPlacePopulations
 from lbm.kernels.bgk import bgk_step
 from lbm.kernels.psm import psm_step
+from lbm.kernels.stores import full_on_line
 from lbm.lattice import CS2, Q
 from lbm.platen_motion import PlatenMotion, PlatenState  # noqa: F401  (PlatenState: public here)
 from lbm.solids import map_spheres
@@ -162,10 +163,10 @@ class FluidSolver(PlatenMotion):
         if self.scheme == "aa":
             self._inplace = InPlacePopulations((nz, ny, nx), dtype)
         else:
-            self._f = np.zeros((Q, nz, ny, nx), dtype)
-            self._g = np.zeros_like(self._f)
-        self._eps = np.zeros((2, nz, ny, nx), np.float32)
-        self._ids = np.full((2, nz, ny, nx), -1, np.int32)
+            self._f = full_on_line((Q, nz, ny, nx), dtype, 0)
+            self._g = full_on_line((Q, nz, ny, nx), dtype, 0)
+        self._eps = full_on_line((2, nz, ny, nx), np.float32, 0)
+        self._ids = full_on_line((2, nz, ny, nx), np.int32, -1)
         self._stats = np.zeros((nz, 3))
         self._wacc = np.zeros((nz, 4, 6))
         self._period = np.array([0.0 if "x" in self.walls else nx,

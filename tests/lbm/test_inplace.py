@@ -129,8 +129,8 @@ def test_default_scheme_and_bad_scheme():
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_buffers_start_on_a_cache_line(dtype):
     """Invariant: the in-place buffer, every direction array in it, the kernels' row buffer and
-    every row in it, and the slice ``on_line`` takes from any raw array start on a 64-byte line
-    (numpy starts large arrays 16 bytes in)."""
+    every row in it, the pull scheme's and the solids' arrays, and the slice ``on_line`` takes
+    from any raw array start on a 64-byte line (numpy starts large arrays 16 bytes in)."""
     from numba import njit
 
     from lbm.kernels.intrinsics import LINE_BYTES
@@ -150,3 +150,8 @@ def test_buffers_start_on_a_cache_line(dtype):
     ob = njit(lambda like: row_buffer(like))(pops.buf)
     assert ob.dtype == dtype and ob.size == NROW * S
     assert ob.ctypes.data % LINE_BYTES == 0 and (S * item) % LINE_BYTES == 0
+    precision = "fp64" if dtype == np.float64 else "fp32"
+    pull = FluidSolver(SHAPE, UNITS, walls=False, precision=precision, scheme="pull")
+    for a in (pull._f, pull._g, pull._eps, pull._ids):
+        assert a.ctypes.data % LINE_BYTES == 0 and a.flags.c_contiguous
+    assert pull._f.dtype == dtype and not pull._f.any() and (pull._ids == -1).all()
