@@ -79,7 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="MPI ranks; this single-process harness measures 1 rank only")
     p.add_argument("--precisions", default="fp64,fp32", help="comma list of fp64, fp32")
     p.add_argument("--steps", type=int, default=5, help="time steps per repetition")
-    p.add_argument("--repetitions", type=int, default=3, help="timed repetitions (best is kept)")
+    p.add_argument("--repetitions", type=int, default=5,
+                   help="timed repetitions, interleaved with the peer's (best of each is kept)")
     p.add_argument("--bandwidth-bytes", type=int, default=1 << 30,
                    help="bytes per array of the copy benchmark (default 1 GiB)")
     p.add_argument("--no-peer", action="store_true", help="skip lbmpy")
