@@ -33,6 +33,7 @@ import numpy as np
 
 from benchmarks import lbmpy_peer, ours
 from benchmarks.bandwidth import measure_bandwidth
+from benchmarks.machine import cpu_model, llvm_cpu, simd
 from benchmarks.packing import fcc_bed, paper_monolayer, solid_indicator
 from benchmarks.roofline import ITEMSIZE, Q, dram_fraction, population_bytes, roofline_mlups
 
@@ -231,22 +232,11 @@ def _mapping(shape, n_spheres, steps, reps) -> dict:
     return out
 
 
-def _cpu_model() -> str:
-    """CPU model name from /proc/cpuinfo (Linux), else ``platform.machine()``."""
-    try:
-        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except FileNotFoundError:
-        pass
-    return platform.machine()
-
-
 def _machine() -> dict:
     """Machine state for the report; ``idle`` is False when the 1-min load exceeds 0.5 (noisy)."""
     load = list(os.getloadavg())
-    return {"cpu": _cpu_model(), "cpus": os.cpu_count(), "loadavg": load,
+    return {"cpu": cpu_model(), "simd": simd(), "llvm_cpu": llvm_cpu(), "cpus": os.cpu_count(),
+            "loadavg": load,
             "idle": bool(load[0] < 0.5), "python": platform.python_version(),
             "time_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
 
@@ -437,7 +427,8 @@ def format_table(report: dict) -> str:
         value = "n/a" if t["value"] is None else f"{t['value']:.2f}"
         lines.append(f"target {t['target']:32} {value:>6} >= {t['goal']:.2f}  "
                      f"{'met' if t['met'] else ('not met' if t['met'] is False else '-')}")
-    lines.append("peer = lbmpy vectorised (AVX-512) kernel; scalar = lbmpy GenericCPU kernel "
+    target = (report.get("peer") or {}).get("target", "none")
+    lines.append(f"peer = lbmpy kernel for target {target}; scalar = lbmpy GenericCPU kernel "
                  "(--peer-scalar); MLUPS of the kernel call alone; bgk/psm: in place (AA), "
                  "*_pull: two grids (the alternative scheme); dram = fraction of the copy's "
                  "DRAM traffic, write-allocates included on both sides")

@@ -26,6 +26,8 @@ import time
 import numba
 import numpy as np
 
+from benchmarks.machine import simd
+
 Q = 15
 DTYPE = {"fp64": "float64", "fp32": "float32"}
 
@@ -36,18 +38,9 @@ def available() -> bool:
 
 
 def _vector_target(ps):
-    """Widest x86 SIMD target this CPU supports, read from /proc/cpuinfo (no py-cpuinfo needed)."""
-    with open("/proc/cpuinfo", encoding="ascii", errors="replace") as fh:
-        flags = set()
-        for line in fh:
-            if line.startswith("flags"):
-                flags = set(line.split(":", 1)[1].split())
-                break
-    if "avx512f" in flags:
-        return ps.Target.X86_AVX512
-    if {"avx", "avx2"} <= flags:
-        return ps.Target.X86_AVX
-    return ps.Target.GenericCPU
+    """Widest x86 SIMD target of this CPU (:func:`benchmarks.machine.simd`)."""
+    return {"avx512f": ps.Target.X86_AVX512, "avx2": ps.Target.X86_AVX}.get(
+        simd(), ps.Target.GenericCPU)
 
 
 def peer_config(threads: int, vectorize: bool = True) -> dict:

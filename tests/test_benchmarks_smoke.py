@@ -26,6 +26,8 @@ def test_bench_lbm_json_has_the_report_keys(capsys):
     assert code == 0
     assert TOP_KEYS <= report.keys()
     assert report["shape"] == [16, 16, 16] and report["cells"] == 16**3
+    assert report["machine_start"]["simd"] in ("avx512f", "avx2", "none")
+    assert report["machine_start"]["llvm_cpu"]
     names = {(k["name"], k["precision"]) for k in report["kernels"]}
     assert names == {("bgk", "fp64"), ("psm", "fp64"), ("bgk_pull", "fp64"), ("psm_pull", "fp64")}
     for k in report["kernels"]:
