@@ -83,8 +83,9 @@ def _insert(eps, ids, z, y, x, e, p):
 
 
 # Cells per call of _chunk_fractions: a constant trip count, fully vectorised. Sphere rows are
-# ~7 cells long at the paper's 6-12 cells per diameter: 8 (one AVX-512 fp64 vector) wastes less
-# than 16 did (825x825x16 lattice, 10,000 spheres: 76 ms against 107 ms with the helpers inlined).
+# ~7 cells long at the paper's 6-12 cells per diameter: 8 (one AVX-512 or two AVX2 fp64
+# vectors) wastes less than 16 did (825x825x16 lattice, 10,000 spheres: 76 ms against 107 ms
+# with the helpers inlined).
 _CHUNK = 8
 
 
