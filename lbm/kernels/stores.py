@@ -31,9 +31,10 @@ def line_offset(a):
 def on_line(raw, n):
     """``raw[k : k + n]`` for the first ``k`` at which an element starts a 64-byte line (``raw``
     needs ``n + 64 B / item`` elements). numpy and numba start large arrays 16 or 32 bytes into
-    a line; a buffer whose rows are whole lines then has every vector access split across two
-    lines (the in-place BGK fp64 step at 160^3: 120-134 MLUPS with both of its buffers where
-    the heap put them, 154-156 with both on lines, measured in one process)."""
+    a line. In a buffer whose rows are whole lines, 16 bytes in, every other 32-byte (AVX2)
+    vector access straddles two lines; 16 or 32 bytes in, every 64-byte (AVX-512) one (the
+    in-place BGK fp64 step at 160^3, AVX2: 120-134 MLUPS with both of its buffers where numpy
+    and the heap put them, 154-156 with both on lines, measured in one process)."""
     line = LINE_BYTES // raw.itemsize
     k = (line - line_offset(raw)) % line
     return raw[k:k + n]
