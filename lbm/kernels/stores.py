@@ -31,10 +31,11 @@ def line_offset(a):
 def on_line(raw, n):
     """``raw[k : k + n]`` for the first ``k`` at which an element starts a 64-byte line (``raw``
     needs ``n + 64 B / item`` elements). numpy and numba start large arrays 16 or 32 bytes into
-    a line. In a buffer whose rows are whole lines, 16 bytes in, every other 32-byte (AVX2)
-    vector access straddles two lines; 16 or 32 bytes in, every 64-byte (AVX-512) one (the
-    in-place BGK fp64 step at 160^3, AVX2: 120-134 MLUPS with both of its buffers where numpy
-    and the heap put them, 154-156 with both on lines, measured in one process)."""
+    a line, and the bulk kernels' speed then depends on where: at 16 bytes in, every other
+    32-byte (AVX2) vector access straddles two lines. Measured in one process, in-place BGK
+    fp64 at 160^3 on AVX2: 119-141 MLUPS over row-buffer offsets of 0-48 bytes from the
+    population buffer's, 120-134 with both buffers where numpy and the heap put them, 154-156
+    with both on lines."""
     line = LINE_BYTES // raw.itemsize
     k = (line - line_offset(raw)) % line
     return raw[k:k + n]
