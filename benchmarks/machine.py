@@ -1,7 +1,7 @@
 """What the benchmark reports say about the CPU: model, SIMD width, and the CPU the kernels are
 compiled for. Runs on machines with different SIMD widths are not comparable: the 2-core
-"AMD EPYC" of 2026-12-13 had AVX-512, the one of 2026-12-17 only AVX2 (LLVM: znver3), and
-its in-place fp32 BGK ran at ~250 MLUPS against 300-335."""
+"AMD EPYC" of 2026-12-13 had AVX-512, the one of 2026-12-17 only AVX2 (LLVM: znver3), where
+the in-place fp32 BGK ran at 180-280 MLUPS against 300-335 in the bench runs of 2026-12-13."""
 
 from __future__ import annotations
 
