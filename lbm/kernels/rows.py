@@ -29,7 +29,7 @@ from numba import njit, uint64
 
 from lbm.kernels import FASTMATH, OPT, ROW
 from lbm.kernels.intrinsics import LINE_BYTES, bits_float, float_bits, stream_line, typed
-from lbm.kernels.stores import on_line
+from lbm.kernels.stores import empty_on_line
 from lbm.lattice import OPP, E, Q, W
 
 PAIRS = np.array([q for q in range(1, Q) if q < OPP[q]], dtype=np.int64)
@@ -282,8 +282,8 @@ assert E.tolist() == [[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [
 @njit(inline="always", **OPT)
 def row_buffer(like):
     """A flat ``NROW * S`` row buffer of the type of array ``like``, starting on a 64-byte line
-    (:func:`lbm.kernels.stores.on_line`)."""
-    return on_line(np.empty(NROW * S + LINE_BYTES // like.itemsize, like.dtype), NROW * S)
+    (:func:`lbm.kernels.stores.empty_on_line`)."""
+    return empty_on_line(NROW * S, like.dtype)
 
 
 @njit(inline="always", **OPT)

@@ -28,28 +28,26 @@ def line_offset(a):
 
 
 @njit(**OPT)
-def on_line(raw, n):
-    """``raw[k : k + n]`` for the first ``k`` at which an element starts a 64-byte line (``raw``
-    needs ``n + 64 B / item`` elements). numpy and numba start large arrays 16 or 32 bytes into
-    a line, and the bulk kernels' speed then depends on where: at 16 bytes in, every other
-    32-byte (AVX2) vector access straddles two lines. Measured in one process, in-place BGK
-    fp64 at 160^3 on AVX2: 119-141 MLUPS over row-buffer offsets of 0-48 bytes from the
-    population buffer's, 120-134 with both buffers where numpy and the heap put them, 154-156
-    with both on lines."""
+def empty_on_line(n, dtype):
+    """An uninitialised 1-D array of ``n`` elements of ``dtype`` whose first element starts a
+    64-byte line. numpy and numba start large arrays 16 or 32 bytes into a line, and the bulk
+    kernels' speed then depends on where: at 16 bytes in, every other 32-byte (AVX2) vector
+    access straddles two lines. Measured in one process, in-place BGK fp64 at 160^3 on AVX2:
+    119-141 MLUPS over row-buffer offsets of 0-48 bytes from the population buffer's, 120-134
+    with both buffers where numpy and the heap put them, 154-156 with both on lines."""
+    raw = np.empty(n + LINE_BYTES, dtype)  # LINE_BYTES elements: a line's worth of any type
     line = LINE_BYTES // raw.itemsize
     k = (line - line_offset(raw)) % line
     return raw[k:k + n]
 
 
 def full_on_line(shape, dtype, value):
-    """``np.full(shape, value, dtype)`` (C order) whose first element starts a 64-byte line
-    (:func:`on_line`): the lattice arrays, whose x rows are then whole lines when ``nx`` times
-    the item size is a multiple of 64 B. Pull scheme at 160^3, one process: BGK / PSM fp64
-    +3-4% / +2-6%, fp32 +6% / +12-15%; the solids arrays of the in-place PSM fp64 +2%."""
+    """``np.full(shape, value, dtype)`` (C order) starting on a 64-byte line
+    (:func:`empty_on_line`): the lattice arrays, whose x rows are then whole lines when ``nx``
+    times the item size is a multiple of 64 B. Pull scheme at 160^3, one process: BGK / PSM
+    fp64 +3-4% / +2-6%, fp32 +6% / +12-15%; the solids arrays of the in-place PSM fp64 +2%."""
     shape = tuple(int(n) for n in shape)
-    n = int(np.prod(shape))
-    item = np.dtype(dtype).itemsize
-    out = on_line(np.empty(n + LINE_BYTES // item, dtype), n).reshape(shape)
+    out = empty_on_line(int(np.prod(shape)), np.dtype(dtype)).reshape(shape)
     out.fill(value)
     return out
 

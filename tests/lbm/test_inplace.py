@@ -129,24 +129,21 @@ def test_default_scheme_and_bad_scheme():
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 def test_buffers_start_on_a_cache_line(dtype):
     """Invariant: the in-place buffer, every direction array in it, the kernels' row buffer and
-    every row in it, the pull scheme's and the solids' arrays, and the slice ``on_line`` takes
-    from any raw array start on a 64-byte line (numpy starts large arrays 16 bytes in)."""
+    every row in it, the pull scheme's and the solids' arrays, and arrays of any size from
+    ``empty_on_line`` start on a 64-byte line (numpy starts large arrays 16 bytes in)."""
     from numba import njit
 
     from lbm.kernels.intrinsics import LINE_BYTES
     from lbm.kernels.rows import NROW, S, row_buffer
-    from lbm.kernels.stores import on_line
+    from lbm.kernels.stores import empty_on_line
 
     pops = InPlacePopulations((8, 6, 40), dtype)
     item = np.dtype(dtype).itemsize
     assert pops.buf.ctypes.data % LINE_BYTES == 0
     assert pops.buf.size == Q * pops.stride and (pops.stride * item) % LINE_BYTES == 0
-    raw = np.zeros(1000 + LINE_BYTES // item, dtype)
-    for start in range(LINE_BYTES // item):
-        tail = raw[start:]
-        part = on_line(tail, 1000 - start)
-        assert part.ctypes.data % LINE_BYTES == 0 and part.size == 1000 - start
-        assert 0 <= part.ctypes.data - tail.ctypes.data < LINE_BYTES
+    for n in (1, 7, 1000, 40_000):  # small ones from the heap at varying offsets, large by mmap
+        part = empty_on_line(n, np.dtype(dtype))
+        assert part.ctypes.data % LINE_BYTES == 0 and part.size == n and part.dtype == dtype
     ob = njit(lambda like: row_buffer(like))(pops.buf)
     assert ob.dtype == dtype and ob.size == NROW * S
     assert ob.ctypes.data % LINE_BYTES == 0 and (S * item) % LINE_BYTES == 0
