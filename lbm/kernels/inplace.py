@@ -22,11 +22,13 @@ The per-direction arrays are slices of one flat buffer whose stride is padded
 and the loads of the next share their low address bits and the core stalls on false
 store-to-load dependences (4K aliasing; measured 1.3-1.6x slower without the pad).
 
-Vectorisation: the cell loops (:func:`_cells`) are compiled with ``noalias`` array arguments
-(:data:`lbm.kernels.NOALIAS`); the 15 direction arrays are disjoint slices, so that is true,
-and LLVM vectorises the loads and stores of different arrays without run-time overlap
-checks. The two end cells of a row in an odd step, whose x index wraps, are segments of
-their own through the same call (each call site of a row function adds compile time).
+Vectorisation: the cell loops (:func:`_cells`) are inlined into :func:`_plane`, which is
+compiled with ``noalias`` array arguments (:data:`lbm.kernels.NOALIAS`); the 15 direction
+arrays are disjoint slices, so that is true, and LLVM vectorises the loads and stores of
+different arrays without run-time overlap checks. The two end cells of a row in an odd step,
+whose x index wraps, are segments of their own through the same inlined loop (each inlined
+copy of it adds compile time). One call of :func:`_plane` does a whole z plane: a call with
+the 15 arrays as arguments costs some 70 ns, which per row was 2-9% of a step.
 """
 
 import numpy as np
@@ -146,7 +148,7 @@ def _psm(v, om, omm, ob, i):
         ob[uint64((R_V2 + 1) * S + i)], ob[uint64((R_V2 + 2) * S + i)]))
 
 
-@njit(**NOALIAS)
+@njit(inline="always", **OPT)
 def _cells(fs, lo, i0, i1, ob, om, omm, odd, psm):
     """Cells ``i0 <= i < i1`` of a row block: direction array r at ``lo[r] + i`` (see the
     module notes for what it holds in an odd and an even step). The moments go to ``ob``."""
@@ -200,6 +202,43 @@ def _shift(lo, d):
             lo[14] + d)
 
 
+@njit(**NOALIAS)
+def _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels, omegas,
+           period, iperiod, window, acc, chunk, st, ob):
+    """The rows of plane ``z`` in ``window`` (see :func:`inplace_step`): per block of at most
+    ``S`` cells of a row, the PSM solid data (:func:`lbm.kernels.rows.solid_block`) where it
+    is covered, the cells, the force sums into ``acc[chunk]`` and the statistics into
+    ``st``."""
+    vol = nz * ny * nx
+    for y in range(window[2], window[3]):
+        row = _offsets(z, y, nz, ny, nx, odd)
+        for xb in range(window[0], window[1], S):
+            n = min(S, window[1] - xb)
+            e0 = (z * ny + y) * nx + xb
+            solid = psm and block_has_solid(epsf, e0, vol, n)
+            if solid:
+                solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas,
+                            period, iperiod, ob)
+            # odd steps: the end cells of the row, whose x neighbours wrap, are
+            # segments of their own (one call site: one inlined copy of the loops)
+            lo = 1 if odd and xb == 0 else 0
+            hi = n - 1 if odd and xb + n == nx else n
+            for seg in range(3):
+                if seg == 0:
+                    i0, i1, offs = lo, hi, row
+                else:
+                    x = 0 if seg == 1 else nx - 1
+                    i0 = x - xb
+                    i1 = i0 + 1 if (xb <= x < xb + n and not lo <= i0 < hi) else i0
+                    offs = _wrapped(row, x, nx)
+                if i1 > i0:
+                    _cells(fs, _shift(offs, xb), i0, i1, ob, om, omm, odd, solid)
+            if solid:
+                force_block(ob, idsf, e0, vol, 0, n, xb, y, z, centres, period,
+                            iperiod, acc, chunk)
+            stats_block(ob, n, st)
+
+
 @njit(parallel=True, cache=True, **OPT)
 def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, centres, vels,
                  omegas, period, window, acc, stats):
@@ -243,30 +282,5 @@ def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, cent
             st[0] = np.inf
             st[1] = 0.0
             st[2] = 0.0
-            for y in range(window[2], window[3]):
-                row = _offsets(z, y, nz, ny, nx, odd)
-                for xb in range(window[0], window[1], S):
-                    n = min(S, window[1] - xb)
-                    e0 = (z * ny + y) * nx + xb
-                    solid = psm and block_has_solid(epsf, e0, vol, n)
-                    if solid:
-                        solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas,
-                                    period, iperiod, ob)
-                    # odd steps: the end cells of the row, whose x neighbours wrap, are
-                    # segments of their own (one call site: one inlined copy of the loops)
-                    lo = 1 if odd and xb == 0 else 0
-                    hi = n - 1 if odd and xb + n == nx else n
-                    for seg in range(3):
-                        if seg == 0:
-                            i0, i1, offs = lo, hi, row
-                        else:
-                            x = 0 if seg == 1 else nx - 1
-                            i0 = x - xb
-                            i1 = i0 + 1 if (xb <= x < xb + n and not lo <= i0 < hi) else i0
-                            offs = _wrapped(row, x, nx)
-                        if i1 > i0:
-                            _cells(fs, _shift(offs, xb), i0, i1, ob, om, omm, odd, solid)
-                    if solid:
-                        force_block(ob, idsf, e0, vol, 0, n, xb, y, z, centres, period,
-                                    iperiod, acc, c)
-                    stats_block(ob, n, st)
+            _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels,
+                   omegas, period, iperiod, window, acc, c, st, ob)
