@@ -22,13 +22,15 @@ The per-direction arrays are slices of one flat buffer whose stride is padded
 and the loads of the next share their low address bits and the core stalls on false
 store-to-load dependences (4K aliasing; measured 1.3-1.6x slower without the pad).
 
-Vectorisation: the cell loops (:func:`_cells`) are inlined into :func:`_plane`, which is
-compiled with ``noalias`` array arguments (:data:`lbm.kernels.NOALIAS`); the 15 direction
-arrays are disjoint slices, so that is true, and LLVM vectorises the loads and stores of
-different arrays without run-time overlap checks. The two end cells of a row in an odd step,
-whose x index wraps, are segments of their own through the same inlined loop (each inlined
-copy of it adds compile time). One call of :func:`_plane` does a whole z plane: a call with
-the 15 arrays as arguments costs some 70 ns, which per row was 2-9% of a step.
+Vectorisation: the cell loops are written out in :func:`_plane`, which is compiled with
+``noalias`` array arguments (:data:`lbm.kernels.NOALIAS`); the 15 direction arrays are
+disjoint slices, so that is true, and LLVM vectorises the loads and stores of different
+arrays without run-time overlap checks. The two end cells of a row in an odd step, whose x
+index wraps, are segments of their own through the same loops (each copy of them adds
+compile time). One call of :func:`_plane` does a whole z plane: a call that passes the 15
+arrays costs some 70 ns, which, paid for every segment of every row when the loops had a
+function of their own, cost several per cent of a step (measured in ``docs/lbm.md``,
+2026-12-17).
 """
 
 import numpy as np
@@ -149,24 +151,6 @@ def _psm(v, om, omm, ob, i):
 
 
 @njit(inline="always", **OPT)
-def _cells(fs, lo, i0, i1, ob, om, omm, odd, psm):
-    """Cells ``i0 <= i < i1`` of a row block: direction array r at ``lo[r] + i`` (see the
-    module notes for what it holds in an odd and an even step). The moments go to ``ob``."""
-    if odd and psm:
-        for i in range(i0, i1):
-            _store(fs, lo, i, _psm(_opposite(_load(fs, lo, i)), om, omm, ob, i))
-    elif odd:
-        for i in range(i0, i1):
-            _store(fs, lo, i, _bgk(_opposite(_load(fs, lo, i)), om, omm, ob, i))
-    elif psm:
-        for i in range(i0, i1):
-            _store(fs, lo, i, _opposite(_psm(_load(fs, lo, i), om, omm, ob, i)))
-    else:
-        for i in range(i0, i1):
-            _store(fs, lo, i, _opposite(_bgk(_load(fs, lo, i), om, omm, ob, i)))
-
-
-@njit(inline="always", **OPT)
 def _offsets(z, y, nz, ny, nx, odd):
     """15-tuple: index of cell ``(z, y, x)``'s slot in each direction array, minus ``x``, for
     ``0 < x < nx - 1``. Even step: the cell itself. Odd step: ``x + e_r`` in direction array
@@ -207,8 +191,9 @@ def _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels, 
            period, iperiod, window, acc, chunk, st, ob):
     """The rows of plane ``z`` in ``window`` (see :func:`inplace_step`): per block of at most
     ``S`` cells of a row, the PSM solid data (:func:`lbm.kernels.rows.solid_block`) where it
-    is covered, the cells, the force sums into ``acc[chunk]`` and the statistics into
-    ``st``."""
+    is covered, the cells (direction array r at ``lo_[r] + i``; the module notes say what it
+    holds in an odd and an even step; the moments go to ``ob``), the force sums into
+    ``acc[chunk]`` and the statistics into ``st``."""
     vol = nz * ny * nx
     for y in range(window[2], window[3]):
         row = _offsets(z, y, nz, ny, nx, odd)
@@ -220,7 +205,7 @@ def _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels, 
                 solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas,
                             period, iperiod, ob)
             # odd steps: the end cells of the row, whose x neighbours wrap, are
-            # segments of their own (one call site: one inlined copy of the loops)
+            # segments of their own (through the same loops: one copy of each)
             lo = 1 if odd and xb == 0 else 0
             hi = n - 1 if odd and xb + n == nx else n
             for seg in range(3):
@@ -231,8 +216,19 @@ def _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels, 
                     i0 = x - xb
                     i1 = i0 + 1 if (xb <= x < xb + n and not lo <= i0 < hi) else i0
                     offs = _wrapped(row, x, nx)
-                if i1 > i0:
-                    _cells(fs, _shift(offs, xb), i0, i1, ob, om, omm, odd, solid)
+                lo_ = _shift(offs, xb)
+                if odd and solid:
+                    for i in range(i0, i1):
+                        _store(fs, lo_, i, _psm(_opposite(_load(fs, lo_, i)), om, omm, ob, i))
+                elif odd:
+                    for i in range(i0, i1):
+                        _store(fs, lo_, i, _bgk(_opposite(_load(fs, lo_, i)), om, omm, ob, i))
+                elif solid:
+                    for i in range(i0, i1):
+                        _store(fs, lo_, i, _opposite(_psm(_load(fs, lo_, i), om, omm, ob, i)))
+                else:
+                    for i in range(i0, i1):
+                        _store(fs, lo_, i, _opposite(_bgk(_load(fs, lo_, i), om, omm, ob, i)))
             if solid:
                 force_block(ob, idsf, e0, vol, 0, n, xb, y, z, centres, period,
                             iperiod, acc, chunk)
