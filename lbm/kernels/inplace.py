@@ -191,7 +191,7 @@ def _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels, 
            period, iperiod, window, acc, chunk, st, ob):
     """The rows of plane ``z`` in ``window`` (see :func:`inplace_step`): per block of at most
     ``S`` cells of a row, the PSM solid data (:func:`lbm.kernels.rows.solid_block`) where it
-    is covered, the cells (direction array r at ``lo_[r] + i``; the module notes say what it
+    is covered, the cells (direction array r at ``offs[r] + i``; the module notes say what it
     holds in an odd and an even step; the moments go to ``ob``), the force sums into
     ``acc[chunk]`` and the statistics into ``st``."""
     vol = nz * ny * nx
@@ -210,25 +210,24 @@ def _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels, 
             hi = n - 1 if odd and xb + n == nx else n
             for seg in range(3):
                 if seg == 0:
-                    i0, i1, offs = lo, hi, row
+                    i0, i1, offs = lo, hi, _shift(row, xb)
                 else:
                     x = 0 if seg == 1 else nx - 1
                     i0 = x - xb
                     i1 = i0 + 1 if (xb <= x < xb + n and not lo <= i0 < hi) else i0
-                    offs = _wrapped(row, x, nx)
-                lo_ = _shift(offs, xb)
+                    offs = _shift(_wrapped(row, x, nx), xb)
                 if odd and solid:
                     for i in range(i0, i1):
-                        _store(fs, lo_, i, _psm(_opposite(_load(fs, lo_, i)), om, omm, ob, i))
+                        _store(fs, offs, i, _psm(_opposite(_load(fs, offs, i)), om, omm, ob, i))
                 elif odd:
                     for i in range(i0, i1):
-                        _store(fs, lo_, i, _bgk(_opposite(_load(fs, lo_, i)), om, omm, ob, i))
+                        _store(fs, offs, i, _bgk(_opposite(_load(fs, offs, i)), om, omm, ob, i))
                 elif solid:
                     for i in range(i0, i1):
-                        _store(fs, lo_, i, _opposite(_psm(_load(fs, lo_, i), om, omm, ob, i)))
+                        _store(fs, offs, i, _opposite(_psm(_load(fs, offs, i), om, omm, ob, i)))
                 else:
                     for i in range(i0, i1):
-                        _store(fs, lo_, i, _opposite(_bgk(_load(fs, lo_, i), om, omm, ob, i)))
+                        _store(fs, offs, i, _opposite(_bgk(_load(fs, offs, i), om, omm, ob, i)))
             if solid:
                 force_block(ob, idsf, e0, vol, 0, n, xb, y, z, centres, period,
                             iperiod, acc, chunk)
