@@ -617,19 +617,39 @@ def _run_end(cov, c0, ids, i0, x, x1):
 
 
 @njit(**ROW)
+def second_slot_cells(epsf, i1, n, cells):
+    """Local indices ``x`` of the cells whose second slot is covered (``epsf[i1 + x] > 0``,
+    ``0 <= x < n``) into ``cells[:m]``, in order; returns ``m``. Branch-free: the slot-2 runs
+    are short (the bed of ``demlbm bench lbm``: 39 runs per row of 160 cells, 18% of the
+    cells covered), so one branch per run would mispredict at every other cell."""
+    m = 0
+    for x in range(n):
+        cells[uint64(m)] = x
+        m += epsf[uint64(i1 + x)] > 0.0
+    return m
+
+
+@njit(**ROW)
 def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, period, iperiod,
-                ob):
+                ob, cells):
     """PSM weights and solid velocities of cells ``xb + x`` (``0 <= x < n``) into ``ob``.
 
     Same quantities as :func:`solid_row`; an empty slot (``eps = 0``) gets weight and velocity
     0. ``iperiod`` is ``1/period`` (0 where not periodic). The weights take one vectorised
     loop, ``B_s = eps_s tm / (1 - eps_1 - eps_2 + tm)`` (Eq. 22 times ``eps_s / (eps_1 +
-    eps_2)``). The velocities ``U_s = v + omega x r`` (``r`` from the particle centre) one
-    branch-free loop per run of cells of one particle (or of empty cells, ``U_s = 0``), along
-    which ``U_x`` is constant and ``U_y``, ``U_z`` depend on ``r_x`` only. Computed in the type of
-    ``ob`` (the particle data per run in float64).
+    eps_2)``). The velocities ``U_s = v + omega x r`` (``r`` from the particle centre):
+
+    * slot 1 (most cells, long runs): one branch-free loop per run of cells of one particle
+      (or of empty cells, ``U_s = 0``), along which ``U_x`` is constant and ``U_y``, ``U_z``
+      depend on ``r_x`` only; computed in the type of ``ob`` (the particle data per run in
+      float64);
+    * slot 2 (a few cells around each contact, in short runs): cell by cell in float64 over
+      the list :func:`second_slot_cells` leaves in ``cells``.
+
+    Returns the length of that list, which :func:`force_block` takes.
     """
     one, t = typed(1.0, ob), typed(tm, ob)
+    zero = typed(0.0, ob)
     px, ipx = typed(period[0], ob), typed(iperiod[0], ob)
     for x in range(n):
         e1 = typed(epsf[uint64(e0 + x)], ob)
@@ -638,31 +658,42 @@ def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, per
         ob[uint64(R_BT * S + x)] = (e1 + e2) * sc
         ob[uint64(R_B1 * S + x)] = e1 * sc
         ob[uint64(R_B2 * S + x)] = e2 * sc
-    for s in range(2):
-        rv = R_V1 if s == 0 else R_V2
-        i0 = s * vol + e0
-        x = 0
-        while x < n:
-            end = _run_end(epsf, i0, idsf, i0, x, n)
-            cx = ux = uy = uz = ky = kz = 0.0  # U = (ux, uy + ky r_x, uz + kz r_x)
-            if epsf[uint64(i0 + x)] > 0.0:
-                p = idsf[uint64(i0 + x)]
-                cx = centres[p, 0]
-                _, ry, rz = _min_image(0.0, y - centres[p, 1], z - centres[p, 2], period, iperiod)
-                ox, oy, oz = omegas[p, 0], omegas[p, 1], omegas[p, 2]
-                ux = vels[p, 0] + oy * rz - oz * ry
-                uy = vels[p, 1] - ox * rz
-                uz = vels[p, 2] + ox * ry
-                ky, kz = oz, -oy
-            ux, uy, uz, ky, kz = (typed(ux, ob), typed(uy, ob), typed(uz, ob), typed(ky, ob),
-                                  typed(kz, ob))
-            for i in range(x, end):
-                rx = typed(xb + i - cx, ob)
-                rx -= px * np.rint(rx * ipx)
-                ob[uint64(rv * S + i)] = ux
-                ob[uint64((rv + 1) * S + i)] = uy + ky * rx
-                ob[uint64((rv + 2) * S + i)] = uz + kz * rx
-            x = end
+        ob[uint64(R_V2 * S + x)] = zero
+        ob[uint64((R_V2 + 1) * S + x)] = zero
+        ob[uint64((R_V2 + 2) * S + x)] = zero
+    x = 0
+    while x < n:
+        end = _run_end(epsf, e0, idsf, e0, x, n)
+        cx = ux = uy = uz = ky = kz = 0.0  # U = (ux, uy + ky r_x, uz + kz r_x)
+        if epsf[uint64(e0 + x)] > 0.0:
+            p = idsf[uint64(e0 + x)]
+            cx = centres[p, 0]
+            _, ry, rz = _min_image(0.0, y - centres[p, 1], z - centres[p, 2], period, iperiod)
+            ox, oy, oz = omegas[p, 0], omegas[p, 1], omegas[p, 2]
+            ux = vels[p, 0] + oy * rz - oz * ry
+            uy = vels[p, 1] - ox * rz
+            uz = vels[p, 2] + ox * ry
+            ky, kz = oz, -oy
+        ux, uy, uz, ky, kz = (typed(ux, ob), typed(uy, ob), typed(uz, ob), typed(ky, ob),
+                              typed(kz, ob))
+        for i in range(x, end):
+            rx = typed(xb + i - cx, ob)
+            rx -= px * np.rint(rx * ipx)
+            ob[uint64(R_V1 * S + i)] = ux
+            ob[uint64((R_V1 + 1) * S + i)] = uy + ky * rx
+            ob[uint64((R_V1 + 2) * S + i)] = uz + kz * rx
+        x = end
+    m = second_slot_cells(epsf, vol + e0, n, cells)
+    for k in range(m):
+        i = cells[uint64(k)]
+        p = idsf[uint64(vol + e0 + i)]
+        rx, ry, rz = _min_image(xb + i - centres[p, 0], y - centres[p, 1], z - centres[p, 2],
+                                period, iperiod)
+        ox, oy, oz = omegas[p, 0], omegas[p, 1], omegas[p, 2]
+        ob[uint64(R_V2 * S + i)] = typed(vels[p, 0] + oy * rz - oz * ry, ob)
+        ob[uint64((R_V2 + 1) * S + i)] = typed(vels[p, 1] + oz * rx - ox * rz, ob)
+        ob[uint64((R_V2 + 2) * S + i)] = typed(vels[p, 2] + ox * ry - oy * rx, ob)
+    return m
 
 
 @njit(**OPT)
@@ -683,42 +714,54 @@ def _min_image(rx, ry, rz, period, iperiod):
 
 
 @njit(**ROW)
-def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, period, iperiod, acc, chunk):
+def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, period, iperiod, acc, chunk,
+                cells, m):
     """Eqs. (23)-(24) of local cells ``x0 <= x < x1`` into ``acc[chunk]`` (as :func:`solid_row`).
 
-    Reads the pre-collision moments, the slot weights and the solid velocities of ``ob``. The
-    cells of one run of a particle are summed in one vectorised reduction in the type of
-    ``ob``, then added to ``acc`` (float64) once.
+    Reads the pre-collision moments, the slot weights and the solid velocities of ``ob``. Slot
+    1: the cells of one run of a particle are summed in one vectorised reduction in the type
+    of ``ob``, then added to ``acc`` (float64) once. Slot 2: cell by cell in float64, over the
+    ``m`` cells of the list ``cells`` that :func:`solid_block` returned.
     """
     px, ipx = typed(period[0], ob), typed(iperiod[0], ob)
-    for s in range(2):
-        rb = R_B1 if s == 0 else R_B2
-        rv = R_V1 if s == 0 else R_V2
-        i0 = s * vol + e0
-        x = x0
-        while x < x1:
-            end = _run_end(ob, rb * S, idsf, i0, x, x1)
-            if ob[uint64(rb * S + x)] > 0.0:
-                p = idsf[uint64(i0 + x)]
-                cx = centres[p, 0]
-                _, ry, rz = _min_image(0.0, y - centres[p, 1], z - centres[p, 2], period, iperiod)
-                ry, rz = typed(ry, ob), typed(rz, ob)
-                sx = sy = sz = tx = ty = tz = typed(0.0, ob)
-                for i in range(x, end):
-                    rx = typed(xb + i - cx, ob)
-                    rx -= px * np.rint(rx * ipx)
-                    br = ob[uint64(rb * S + i)] * ob[uint64(R_RHO * S + i)]
-                    fx = br * (ob[uint64(R_UX * S + i)] - ob[uint64(rv * S + i)])
-                    fy = br * (ob[uint64(R_UY * S + i)] - ob[uint64((rv + 1) * S + i)])
-                    fz = br * (ob[uint64(R_UZ * S + i)] - ob[uint64((rv + 2) * S + i)])
-                    sx += fx
-                    sy += fy
-                    sz += fz
-                    tx += ry * fz - rz * fy
-                    ty += rz * fx - rx * fz
-                    tz += rx * fy - ry * fx
-                _add6(acc, chunk, p, sx, sy, sz, tx, ty, tz)
-            x = end
+    x = x0
+    while x < x1:
+        end = _run_end(ob, R_B1 * S, idsf, e0, x, x1)
+        if ob[uint64(R_B1 * S + x)] > 0.0:
+            p = idsf[uint64(e0 + x)]
+            cx = centres[p, 0]
+            _, ry, rz = _min_image(0.0, y - centres[p, 1], z - centres[p, 2], period, iperiod)
+            ry, rz = typed(ry, ob), typed(rz, ob)
+            sx = sy = sz = tx = ty = tz = typed(0.0, ob)
+            for i in range(x, end):
+                rx = typed(xb + i - cx, ob)
+                rx -= px * np.rint(rx * ipx)
+                br = ob[uint64(R_B1 * S + i)] * ob[uint64(R_RHO * S + i)]
+                fx = br * (ob[uint64(R_UX * S + i)] - ob[uint64(R_V1 * S + i)])
+                fy = br * (ob[uint64(R_UY * S + i)] - ob[uint64((R_V1 + 1) * S + i)])
+                fz = br * (ob[uint64(R_UZ * S + i)] - ob[uint64((R_V1 + 2) * S + i)])
+                sx += fx
+                sy += fy
+                sz += fz
+                tx += ry * fz - rz * fy
+                ty += rz * fx - rx * fz
+                tz += rx * fy - ry * fx
+            _add6(acc, chunk, p, sx, sy, sz, tx, ty, tz)
+        x = end
+    for k in range(m):
+        i = cells[uint64(k)]
+        if i < x0 or i >= x1:
+            continue
+        p = idsf[uint64(vol + e0 + i)]
+        rx, ry, rz = _min_image(xb + i - centres[p, 0], y - centres[p, 1], z - centres[p, 2],
+                                period, iperiod)
+        br = np.float64(ob[uint64(R_B2 * S + i)]) * np.float64(ob[uint64(R_RHO * S + i)])
+        fx = br * (np.float64(ob[uint64(R_UX * S + i)]) - np.float64(ob[uint64(R_V2 * S + i)]))
+        fy = br * (np.float64(ob[uint64(R_UY * S + i)])
+                   - np.float64(ob[uint64((R_V2 + 1) * S + i)]))
+        fz = br * (np.float64(ob[uint64(R_UZ * S + i)])
+                   - np.float64(ob[uint64((R_V2 + 2) * S + i)]))
+        _add6(acc, chunk, p, fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx)
 
 
 @njit(inline="always", **OPT)
