@@ -616,6 +616,16 @@ def _run_end(cov, c0, ids, i0, x, x1):
     return end
 
 
+@njit(inline="always", **OPT)
+def _lever_x(rx0, k, px, ipx):
+    """``r_x`` of the cell ``k`` cells after the first of a run (``rx0``), minimum image, in
+    the type of ``rx0``. ``k`` is converted from int32: AVX2 has no vector conversion of
+    int64 to float, and the scalar conversions per lane had cost more than the rest of the
+    run loops (fp32 force sums over one 160-cell run: 1.9 -> 1.4 ns per cell)."""
+    rx = rx0 + typed(np.int32(k), rx0)
+    return rx - px * np.rint(rx * ipx)
+
+
 @njit(**ROW)
 def second_slot_cells(epsf, i1, n, cells):
     """Local indices ``x`` of the cells whose second slot is covered (``epsf[i1 + x] > 0``,
@@ -676,9 +686,9 @@ def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, per
             ky, kz = oz, -oy
         ux, uy, uz, ky, kz = (typed(ux, ob), typed(uy, ob), typed(uz, ob), typed(ky, ob),
                               typed(kz, ob))
+        rx0 = typed(xb + x - cx, ob)
         for i in range(x, end):
-            rx = typed(xb + i - cx, ob)
-            rx -= px * np.rint(rx * ipx)
+            rx = _lever_x(rx0, i - x, px, ipx)
             ob[uint64(R_V1 * S + i)] = ux
             ob[uint64((R_V1 + 1) * S + i)] = uy + ky * rx
             ob[uint64((R_V1 + 2) * S + i)] = uz + kz * rx
@@ -720,8 +730,10 @@ def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, period, iperiod, a
 
     Reads the pre-collision moments, the slot weights and the solid velocities of ``ob``. Slot
     1: the cells of one run of a particle are summed in one vectorised reduction in the type
-    of ``ob``, then added to ``acc`` (float64) once. Slot 2: cell by cell in float64, over the
-    ``m`` cells of the list ``cells`` that :func:`solid_block` returned.
+    of ``ob``, then added to ``acc`` (float64) once. Along a run ``r_y`` and ``r_z`` are
+    constant, so the torque ``sum r x F`` needs only ``sum F`` and ``sum r_x F_y``, ``sum r_x
+    F_z`` (five sums instead of six, fewer products per cell). Slot 2: cell by cell in
+    float64, over the ``m`` cells of the list ``cells`` that :func:`solid_block` returned.
     """
     px, ipx = typed(period[0], ob), typed(iperiod[0], ob)
     x = x0
@@ -732,10 +744,11 @@ def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, period, iperiod, a
             cx = centres[p, 0]
             _, ry, rz = _min_image(0.0, y - centres[p, 1], z - centres[p, 2], period, iperiod)
             ry, rz = typed(ry, ob), typed(rz, ob)
-            sx = sy = sz = tx = ty = tz = typed(0.0, ob)
+            zero = typed(0.0, ob)
+            sx = sy = sz = qy = qz = zero
+            rx0 = typed(xb + x - cx, ob)
             for i in range(x, end):
-                rx = typed(xb + i - cx, ob)
-                rx -= px * np.rint(rx * ipx)
+                rx = _lever_x(rx0, i - x, px, ipx)
                 br = ob[uint64(R_B1 * S + i)] * ob[uint64(R_RHO * S + i)]
                 fx = br * (ob[uint64(R_UX * S + i)] - ob[uint64(R_V1 * S + i)])
                 fy = br * (ob[uint64(R_UY * S + i)] - ob[uint64((R_V1 + 1) * S + i)])
@@ -743,9 +756,9 @@ def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, period, iperiod, a
                 sx += fx
                 sy += fy
                 sz += fz
-                tx += ry * fz - rz * fy
-                ty += rz * fx - rx * fz
-                tz += rx * fy - ry * fx
+                qy += rx * fy
+                qz += rx * fz
+            tx, ty, tz = ry * sz - rz * sy, rz * sx - qz, qy - ry * sx
             _add6(acc, chunk, p, sx, sy, sz, tx, ty, tz)
         x = end
     for k in range(m):
