@@ -103,8 +103,9 @@ def _row_fractions(dy, dz, r, cx, xlo, m, out):
 def _chunk_fractions(dy, dz, r, cx, xlo, out):
     dyz2 = dy * dy + dz * dz
     ay, az = abs(dy), abs(dz)
+    x0 = xlo - cx  # one int -> float conversion, not one per lane (AVX2 has no vector form)
     for i in range(_CHUNK):
-        ddx = xlo + i - cx
+        ddx = x0 + i
         d = math.sqrt(ddx * ddx + dyz2)
         dd = d if d > 1e-12 else 1e-12
         inv = 1.0 / dd
