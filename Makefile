@@ -50,4 +50,4 @@ bench: setup
 	$(VENV)/bin/demlbm bench lbm --json
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build *.egg-info "$${XDG_CACHE_HOME:-$$HOME/.cache}/demlbm"

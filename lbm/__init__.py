@@ -1,0 +1,54 @@
+"""demlbm's fluid half: the D3Q15 lattice Boltzmann solver (Section 2.2 of the paper).
+
+Importing the package points numba's on-disk cache of compiled kernels (``cache=True``) at a
+directory named after the package's sources, :func:`kernel_cache_dir`. Numba checks a cached
+kernel against the source file of that function only, not against the files of the
+functions it calls: after an edit of :mod:`lbm.kernels.rows` alone, the cached
+:func:`lbm.kernels.inplace.inplace_step` would still run the old row code. With a directory
+per version of the sources, every edit (or upgrade) starts a fresh cache.
+"""
+
+import hashlib
+import os
+from pathlib import Path
+
+#: packages whose sources name the cache directory (``coupler`` imports ``lbm`` first)
+_HERE = Path(__file__).resolve().parent
+_SOURCE_ROOTS = (_HERE, _HERE.parent / "coupler")
+
+
+def source_hash(roots) -> str:
+    """Hex digest (16 characters) of the relative path and content of every ``*.py`` below
+    ``roots``, in sorted order."""
+    digest = hashlib.sha1()
+    for root in roots:
+        root = Path(root)
+        for path in sorted(root.rglob("*.py")):
+            digest.update(str(path.relative_to(root.parent)).encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def kernel_cache_dir(roots=_SOURCE_ROOTS) -> Path:
+    """``$NUMBA_CACHE_DIR`` (else ``$XDG_CACHE_HOME`` or ``~/.cache``, then ``demlbm``), then
+    ``kernels-<source_hash>``."""
+    base = os.environ.get("NUMBA_CACHE_DIR")
+    if not base:
+        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "demlbm"
+    return Path(base) / f"kernels-{source_hash(roots)}"
+
+
+def _use_kernel_cache_dir() -> None:
+    """Set numba's cache directory before any kernel is decorated; where it cannot be
+    created, numba keeps its default (``__pycache__`` next to the sources)."""
+    from numba.core import config
+
+    path = kernel_cache_dir()
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return
+    config.CACHE_DIR = str(path)
+
+
+_use_kernel_cache_dir()
