@@ -170,9 +170,7 @@ def solid_row(eps, ids, z, y, x0, x1, mom, tau, centres, vels, omegas, period, s
                 ry -= period[1] * np.rint(ry / period[1])
             if period[2] > 0.0:
                 rz -= period[2] * np.rint(rz / period[2])
-            vx = vels[p, 0] + omegas[p, 1] * rz - omegas[p, 2] * ry
-            vy = vels[p, 1] + omegas[p, 2] * rx - omegas[p, 0] * rz
-            vz = vels[p, 2] + omegas[p, 0] * ry - omegas[p, 1] * rx
+            vx, vy, vz = _rigid_velocity(vels, omegas, p, rx, ry, rz)
             sol[k, x] = b
             sol[k + 1, x] = vx
             sol[k + 2, x] = vy
@@ -631,7 +629,7 @@ def second_slot_cells(epsf, i1, n, cells):
     """Local indices ``x`` of the cells whose second slot is covered (``epsf[i1 + x] > 0``,
     ``0 <= x < n``) into ``cells[:m]``, in order; returns ``m``. Branch-free: the slot-2 runs
     are short (the bed of ``demlbm bench lbm``: 39 runs per row of 160 cells, 18% of the
-    cells covered), so one branch per run would mispredict at every other cell."""
+    cells covered), so a branch on each cell would change direction every fourth cell."""
     m = 0
     for x in range(n):
         cells[uint64(m)] = x
@@ -699,10 +697,10 @@ def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, per
         p = idsf[uint64(vol + e0 + i)]
         rx, ry, rz = _min_image(xb + i - centres[p, 0], y - centres[p, 1], z - centres[p, 2],
                                 period, iperiod)
-        ox, oy, oz = omegas[p, 0], omegas[p, 1], omegas[p, 2]
-        ob[uint64(R_V2 * S + i)] = typed(vels[p, 0] + oy * rz - oz * ry, ob)
-        ob[uint64((R_V2 + 1) * S + i)] = typed(vels[p, 1] + oz * rx - ox * rz, ob)
-        ob[uint64((R_V2 + 2) * S + i)] = typed(vels[p, 2] + ox * ry - oy * rx, ob)
+        vx, vy, vz = _rigid_velocity(vels, omegas, p, rx, ry, rz)
+        ob[uint64(R_V2 * S + i)] = typed(vx, ob)
+        ob[uint64((R_V2 + 1) * S + i)] = typed(vy, ob)
+        ob[uint64((R_V2 + 2) * S + i)] = typed(vz, ob)
     return m
 
 
@@ -714,6 +712,14 @@ def inverse_period(period):
         if period[a] > 0.0:
             iperiod[a] = 1.0 / period[a]
     return iperiod
+
+
+@njit(inline="always", **OPT)
+def _rigid_velocity(vels, omegas, p, rx, ry, rz):
+    """``U = v + omega x r`` of particle ``p`` at ``r`` from its centre."""
+    return (vels[p, 0] + omegas[p, 1] * rz - omegas[p, 2] * ry,
+            vels[p, 1] + omegas[p, 2] * rx - omegas[p, 0] * rz,
+            vels[p, 2] + omegas[p, 0] * ry - omegas[p, 1] * rx)
 
 
 @njit(inline="always", **OPT)
