@@ -31,16 +31,22 @@ def source_hash(roots) -> str:
 
 def kernel_cache_dir(roots=_SOURCE_ROOTS) -> Path:
     """``$NUMBA_CACHE_DIR`` (else ``$XDG_CACHE_HOME`` or ``~/.cache``, then ``demlbm``), then
-    ``kernels-<source_hash>``."""
+    ``kernels-<source_hash>``; ``$NUMBA_CACHE_DIR`` itself when it already is that directory
+    (exported by an earlier import, in this process or in the one that started it)."""
+    name = f"kernels-{source_hash(roots)}"
     base = os.environ.get("NUMBA_CACHE_DIR")
+    if base and Path(base).name == name:
+        return Path(base)
     if not base:
         base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "demlbm"
-    return Path(base) / f"kernels-{source_hash(roots)}"
+    return Path(base) / name
 
 
 def _use_kernel_cache_dir() -> None:
-    """Set numba's cache directory before any kernel is decorated; where it cannot be
-    created, numba keeps its default (``__pycache__`` next to the sources)."""
+    """Set numba's cache directory before any kernel is decorated, and export it: numba
+    rereads its settings from the environment whenever a ``NUMBA_*`` variable changes, and
+    processes started from this one (MPI ranks) share the cache. Where the directory cannot
+    be created, numba keeps its default (``__pycache__`` next to the sources)."""
     from numba.core import config
 
     path = kernel_cache_dir()
@@ -48,6 +54,7 @@ def _use_kernel_cache_dir() -> None:
         path.mkdir(parents=True, exist_ok=True)
     except OSError:
         return
+    os.environ["NUMBA_CACHE_DIR"] = str(path)
     config.CACHE_DIR = str(path)
 
 

@@ -1,5 +1,6 @@
 """The numba cache directory follows every source file of the package (lbm/__init__.py)."""
 
+import os
 from pathlib import Path
 
 from numba.core import config
@@ -33,6 +34,9 @@ def test_hash_changes_with_any_source_file(tmp_path):
 def test_base_directory_from_the_environment(tmp_path, monkeypatch):
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     assert lbm.kernel_cache_dir().parent == tmp_path
+    exported = lbm.kernel_cache_dir()
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(exported))            # a child process
+    assert lbm.kernel_cache_dir() == exported
     monkeypatch.delenv("NUMBA_CACHE_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
     assert lbm.kernel_cache_dir().parent == tmp_path / "xdg" / "demlbm"
@@ -41,4 +45,5 @@ def test_base_directory_from_the_environment(tmp_path, monkeypatch):
 def test_kernels_are_cached_in_the_directory_of_these_sources():
     here = Path(config.CACHE_DIR)
     assert here.name == f"kernels-{lbm.source_hash(lbm._SOURCE_ROOTS)}"
+    assert os.environ["NUMBA_CACHE_DIR"] == str(here)
     assert Path(inplace_step._cache._cache_path).is_relative_to(here)
