@@ -12,8 +12,8 @@ import hashlib
 import os
 from pathlib import Path
 
-#: packages whose sources name the cache directory (``coupler`` imports ``lbm`` first)
 _HERE = Path(__file__).resolve().parent
+#: packages whose sources name the cache directory (``coupler`` imports ``lbm`` first)
 _SOURCE_ROOTS = (_HERE, _HERE.parent / "coupler")
 
 

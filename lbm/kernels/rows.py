@@ -177,15 +177,8 @@ def solid_row(eps, ids, z, y, x0, x1, mom, tau, centres, vels, omegas, period, s
             sol[k + 3, x] = vz
             if x < fx0 or x >= fx1:
                 continue
-            fx = b * r_ * (mom[1, x] - vx)
-            fy = b * r_ * (mom[2, x] - vy)
-            fz = b * r_ * (mom[3, x] - vz)
-            acc[tid, p, 0] += fx
-            acc[tid, p, 1] += fy
-            acc[tid, p, 2] += fz
-            acc[tid, p, 3] += ry * fz - rz * fy
-            acc[tid, p, 4] += rz * fx - rx * fz
-            acc[tid, p, 5] += rx * fy - ry * fx
+            _add_cell_force(acc, tid, p, b * r_, mom[1, x], mom[2, x], mom[3, x], vx, vy, vz,
+                            rx, ry, rz)
     return any_solid
 
 
@@ -774,13 +767,22 @@ def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, period, iperiod, a
         p = idsf[uint64(vol + e0 + i)]
         rx, ry, rz = _min_image(xb + i - centres[p, 0], y - centres[p, 1], z - centres[p, 2],
                                 period, iperiod)
-        br = np.float64(ob[uint64(R_B2 * S + i)]) * np.float64(ob[uint64(R_RHO * S + i)])
-        fx = br * (np.float64(ob[uint64(R_UX * S + i)]) - np.float64(ob[uint64(R_V2 * S + i)]))
-        fy = br * (np.float64(ob[uint64(R_UY * S + i)])
-                   - np.float64(ob[uint64((R_V2 + 1) * S + i)]))
-        fz = br * (np.float64(ob[uint64(R_UZ * S + i)])
-                   - np.float64(ob[uint64((R_V2 + 2) * S + i)]))
-        _add6(acc, chunk, p, fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx)
+        _add_cell_force(acc, chunk, p, np.float64(ob[uint64(R_B2 * S + i)])
+                        * np.float64(ob[uint64(R_RHO * S + i)]),
+                        np.float64(ob[uint64(R_UX * S + i)]), np.float64(ob[uint64(R_UY * S + i)]),
+                        np.float64(ob[uint64(R_UZ * S + i)]), np.float64(ob[uint64(R_V2 * S + i)]),
+                        np.float64(ob[uint64((R_V2 + 1) * S + i)]),
+                        np.float64(ob[uint64((R_V2 + 2) * S + i)]), rx, ry, rz)
+
+
+@njit(inline="always", **OPT)
+def _add_cell_force(acc, chunk, p, b_rho, ux, uy, uz, vx, vy, vz, rx, ry, rz):
+    """Add one cell's Eqs. (23)-(24) to particle ``p``: ``F = B_s rho (u - U_s)`` and
+    ``r x F`` (see :func:`solid_row`)."""
+    fx = b_rho * (ux - vx)
+    fy = b_rho * (uy - vy)
+    fz = b_rho * (uz - vz)
+    _add6(acc, chunk, p, fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx)
 
 
 @njit(inline="always", **OPT)
