@@ -9,7 +9,11 @@ What one run does, in this order (nothing is compared across runs):
    ``bgk_pull`` / ``psm_pull``: the alternative, needed for x blocks on MPI ranks); MLUPS from
    the solver's ``'kernel'`` time;
 3. times the peer, lbmpy 2.0 SRT and PSM, same grid, same threads (:mod:`benchmarks.lbmpy_peer`),
-   its repetitions interleaved with ours so that load from elsewhere hits both sides of a ratio;
+   its repetitions interleaved with ours so that load from elsewhere hits both sides of a ratio.
+   The PSM kernels have two peers: lbmpy's PSM with one particle per cell and no force
+   (``peer_*``, the light kernel), and lbmpy's PSM with two particles per cell writing the force
+   on each (``peer_two_*``: the per-cell work of ours, which then also sums force and torque per
+   particle);
 4. computes bytes per update, roofline fractions and peer ratios (:mod:`benchmarks.roofline`):
    the ratio of the best repetitions, and the ratio within each interleaved pair of repetitions
    (``peer_ratio_per_repetition``, the ``pairs`` column: its spread is the run's noise);
@@ -39,6 +43,8 @@ from benchmarks.roofline import ITEMSIZE, Q, dram_fraction, population_bytes, ro
 
 DEFAULT_SIDE = 208  # 9.0 M cells: 2.16 GB of fp64 / 1.08 GB of fp32 populations (two grids)
 PEER_KIND = {"bgk": "srt", "psm": "psm"}
+#: the second peer of a kernel: lbmpy's PSM with two particles per cell and the force written
+PEER_TWO_KIND = {"psm": "psm2"}
 #: our storage schemes, each timed (lbm.solver.FluidSolver ``scheme``)
 SCHEMES = ("aa", "pull")
 MAPPING_SHAPE = (825, 825, 16)
@@ -47,12 +53,6 @@ MAPPING_SHAPE = (825, 825, 16)
 # eps (2, nz, ny, nx) float32 + ids (2, nz, ny, nx) int32. Solid velocities are computed from the
 # particle arrays (N x 3, cache resident), not read per cell.
 OUR_PSM_EXTRA = {"eps": 2 * 4, "ids": 2 * 4}
-
-
-def _peer_psm_extra(precision: str) -> dict:
-    """Bytes per cell the lbmpy PSM kernel reads besides the populations: B(1) and u_s(3)."""
-    item = 8 if precision == "fp64" else 4
-    return {"B": item, "u_s": 3 * item}
 
 
 def parse_shape(text: str) -> tuple[int, int, int]:
@@ -134,7 +134,7 @@ def _measure(kind, prec, shape, threads, args, solid) -> tuple[dict, dict]:
     Interleaving keeps the ratio honest on a shared machine: a burst of load from elsewhere
     hits both sides of the ratio. Each side keeps its best repetition (after 2 warm-up steps).
     Returns (ours, peers): ours ``{scheme: result}``, each as :func:`benchmarks.ours.summarise`
-    (+ ``bed`` / ``error``), peers ``{"peer": ..., "peer_scalar": ...}`` as
+    (+ ``bed`` / ``error``), peers ``{"peer": ..., "peer_two": ..., "peer_scalar": ...}`` as
     :func:`benchmarks.lbmpy_peer.summarise`.
 
     A kernel of ours that makes the lattice unphysical (``LatticeInstability``: NaN, negative
@@ -153,6 +153,9 @@ def _measure(kind, prec, shape, threads, args, solid) -> tuple[dict, dict]:
     if solid is not None:
         peer_kind = PEER_KIND[kind]
         runners["peer"], _ = lbmpy_peer.make_runner(peer_kind, prec, shape, threads, True, solid)
+        if kind in PEER_TWO_KIND:
+            runners["peer_two"], _ = lbmpy_peer.make_runner(PEER_TWO_KIND[kind], prec, shape,
+                                                            threads, True, solid)
         if args.peer_scalar:
             runners["peer_scalar"], _ = lbmpy_peer.make_runner(
                 peer_kind, prec, shape, threads, False, fields=runners["peer"].fields)
@@ -189,7 +192,7 @@ def _measure(kind, prec, shape, threads, args, solid) -> tuple[dict, dict]:
             mine[scheme].update(best_ours[scheme], mlups_per_repetition=reps_ours[scheme])
     peers = {}
     for name, runner in runners.items():
-        runner.check_finite(f"{PEER_KIND[kind]} {prec}")
+        runner.check_finite(f"{name} of {kind} {prec}")
         peers[name] = {**lbmpy_peer.summarise(cells, args.steps, *best_peer[name]),
                        "mlups_per_repetition": reps_peer[name]}
     del solvers, runners
@@ -279,6 +282,11 @@ def run(args) -> dict:
                  "each after 2 warm-up steps; mlups_per_repetition: every repetition",
         "peer_ratio": "best of ours / best of the peer; peer_ratio_per_repetition: ours / peer "
                       "within each interleaved pair of repetitions (its spread is the noise)",
+        "peer_two": "psm entries: peer_two_* against lbmpy's PSM with two particles per cell and "
+                    "the force on each written per cell (psm2), the per-cell work of our PSM "
+                    "kernel; peer_* against lbmpy's PSM with one particle and no force; ours "
+                    "also computes U_s from the particle velocities and sums force and torque "
+                    "per particle",
         "bandwidth_gb_s": "numba prange copy with ordinary stores, (bytes read + written) / s, "
                           "best of 10, arrays of bandwidth.array_bytes each",
         "bytes_per_update": "STREAM convention like the bandwidth: 15 pdfs read + 15 written "
@@ -330,34 +338,46 @@ def _our_entry(kind: str, scheme: str, prec: str, mine: dict, bandwidth_gb_s: fl
 
 
 def _peer_entry(kind: str, prec: str, peers: dict, bandwidth_gb_s: float, mine: dict) -> dict:
-    """Peer fields of a kernel entry (bgk <-> lbmpy srt, psm <-> lbmpy psm); None if no peer.
+    """Peer fields of a kernel entry (bgk <-> lbmpy srt, psm <-> lbmpy psm and psm2); None if no
+    peer.
 
     ``peer_ratio`` is the ratio of the two best repetitions; ``peer_ratio_per_repetition`` the
     ratio within each interleaved pair (ours, then the peer right after), whose spread shows
-    how much the machine's load moved the numbers during the run.
+    how much the machine's load moved the numbers during the run. The same fields with the
+    prefix ``peer_two_`` compare a PSM kernel with lbmpy's two-particle PSM that writes the
+    force per cell (:mod:`benchmarks.lbmpy_peer`, ``"psm2"``).
     """
     if "peer" not in peers:
         return {"peer_mlups": None, "peer_ratio": None}
+    out = _peer_fields("peer", PEER_KIND[kind], prec, peers["peer"], bandwidth_gb_s, mine)
+    if "peer_two" in peers:
+        out.update(_peer_fields("peer_two", PEER_TWO_KIND[kind], prec, peers["peer_two"],
+                                bandwidth_gb_s, mine))
     our_mlups = mine["mlups"]
-    peer_kind = PEER_KIND[kind]
-    res = peers["peer"]
-    extra = _peer_psm_extra(prec) if peer_kind == "psm" else {}
-    nbytes = population_bytes(prec, write_allocate=False) + sum(extra.values())
-    out = {"peer_name": f"lbmpy {peer_kind}", "peer_mlups": res["mlups"],
-           "peer_ratio": _ratio(our_mlups, res["mlups"]),
-           # ours stops at a LatticeInstability: pairs up to there
-           "peer_ratio_per_repetition": [a / b for a, b in zip(
-               mine.get("mlups_per_repetition", []), res["mlups_per_repetition"], strict=False)],
-           "peer_mlups_with_ghost_copy": res["mlups_with_ghost_copy"],
-           "peer_bytes_per_update": nbytes,
-           "peer_roofline_fraction": res["mlups"] / roofline_mlups(bandwidth_gb_s, nbytes),
-           "peer_dram_fraction": dram_fraction(
-               res["mlups"], population_bytes(prec, write_allocate=True) + sum(extra.values()),
-               bandwidth_gb_s)}
     if "peer_scalar" in peers:
         out["peer_scalar_mlups"] = peers["peer_scalar"]["mlups"]
         out["peer_scalar_ratio"] = _ratio(our_mlups, peers["peer_scalar"]["mlups"])
     return out
+
+
+def _peer_fields(prefix: str, peer_kind: str, prec: str, res: dict, bandwidth_gb_s: float,
+                 mine: dict) -> dict:
+    """``{prefix}_mlups``, ``_ratio``, ``_ratio_per_repetition``, bytes and roofline fractions of
+    one peer kernel (``res`` as :func:`benchmarks.lbmpy_peer.summarise`) against ours."""
+    extra = lbmpy_peer.solid_bytes(peer_kind, prec)
+    nbytes = population_bytes(prec, write_allocate=False) + sum(extra.values())
+    return {f"{prefix}_name": f"lbmpy {peer_kind}", f"{prefix}_mlups": res["mlups"],
+            f"{prefix}_ratio": _ratio(mine["mlups"], res["mlups"]),
+            # ours stops at a LatticeInstability: pairs up to there
+            f"{prefix}_ratio_per_repetition": [a / b for a, b in zip(
+                mine.get("mlups_per_repetition", []), res["mlups_per_repetition"], strict=False)],
+            f"{prefix}_mlups_with_ghost_copy": res["mlups_with_ghost_copy"],
+            f"{prefix}_bytes_per_update": nbytes,
+            f"{prefix}_extra_bytes": extra,
+            f"{prefix}_roofline_fraction": res["mlups"] / roofline_mlups(bandwidth_gb_s, nbytes),
+            f"{prefix}_dram_fraction": dram_fraction(
+                res["mlups"], population_bytes(prec, write_allocate=True) + sum(extra.values()),
+                bandwidth_gb_s)}
 
 
 def _ratio(a, b):
@@ -384,6 +404,8 @@ def targets(kernels) -> list[dict]:
         psm64, bgk64 = (_find(kernels, f"{k}{suffix}", "fp64") for k in ("psm", "bgk"))
         add(f"psm{suffix} fp64 roofline_fraction", psm64 and psm64["roofline_fraction"], 0.60)
         add(f"psm{suffix} fp64 / lbmpy psm fp64", psm64 and psm64.get("peer_ratio"), 2.0)
+        add(f"psm{suffix} fp64 / lbmpy psm2 fp64 (same per-cell work)",
+            psm64 and psm64.get("peer_two_ratio"), 2.0)
         add(f"bgk{suffix} fp64 / lbmpy srt fp64", bgk64 and bgk64.get("peer_ratio"), 1.3)
     for name in ("bgk", "psm", "bgk_pull", "psm_pull"):
         k64, k32 = _find(kernels, name, "fp64"), _find(kernels, name, "fp32")
@@ -417,15 +439,23 @@ def format_table(report: dict) -> str:
                      f"{k['bytes_per_update']:6d} {k['roofline_mlups']:8.1f} "
                      f"{k['roofline_fraction']:5.2f} {k['dram_fraction']:5.2f} "
                      f"{peer:>7} {ratio:>6} {pairs:>9} {scalar:>7} {sratio:>6}")
+    for k in report["kernels"]:
+        if k.get("peer_two_mlups") is not None and k["mlups"] is not None:
+            pairs = k["peer_two_ratio_per_repetition"]
+            lines.append(f"{k['name']:8} {k['precision']:5} against lbmpy psm2 (two particles per "
+                         f"cell, force written): {k['peer_two_mlups']:.1f} MLUPS, ratio "
+                         f"{k['peer_two_ratio']:.2f} (pairs {min(pairs):.2f}-{max(pairs):.2f}), "
+                         f"{k['peer_two_bytes_per_update']} B/update")
     if report.get("mapping"):
         m = report["mapping"]
         frac = m["mapping_fraction_of_step"]
         lines.append(f"mapping {m['spheres']} spheres on {m['shape']}: {m['set_particles_s']:.3f} s"
                      + (f" = {frac:.2f} of a PSM step ({m['psm_step_s']:.3f} s)"
                         if frac is not None else f"; PSM step not timed: {m.get('error')}"))
+    width = max((len(t["target"]) for t in report["targets"]), default=0)
     for t in report["targets"]:
         value = "n/a" if t["value"] is None else f"{t['value']:.2f}"
-        lines.append(f"target {t['target']:32} {value:>6} >= {t['goal']:.2f}  "
+        lines.append(f"target {t['target']:{width}} {value:>6} >= {t['goal']:.2f}  "
                      f"{'met' if t['met'] else ('not met' if t['met'] is False else '-')}")
     target = (report.get("peer") or {}).get("target", "none")
     lines.append(f"peer = lbmpy kernel for target {target}; scalar = lbmpy GenericCPU kernel "

@@ -4,9 +4,16 @@ Configuration (the same for every kernel; reported in the JSON by :func:`peer_co
 
 * ``LBMConfig(stencil=D3Q15, method=SRT, relaxation_rate=omega (symbol), compressible=True)``,
   lbmpy's defaults otherwise (``zero_centered=True``: populations stored as ``f - w_i``).
-* PSM: ``psm_config=PSMConfig(fraction_field=B(1), object_velocity_field=u_s(3))``, one particle
-  per cell, ``solid_collision=1``: the branch-free kernel of ``create_lb_update_rule`` (lbmpy 2.0
-  has no branching ``create_psm_update_rule``). It reads 1 + 3 values per cell besides the pdfs.
+* PSM (``"psm"``): ``psm_config=PSMConfig(fraction_field=B(1), object_velocity_field=u_s(3))``,
+  one particle per cell, ``solid_collision=1``: the branch-free kernel of
+  ``create_lb_update_rule`` (lbmpy 2.0 has no branching ``create_psm_update_rule``). It reads
+  1 + 3 values per cell besides the pdfs and computes no force.
+* PSM with our kernel's per-cell work (``"psm2"``): the same, with ``max_particles_per_cell=2``,
+  ``individual_fraction_field=Bs(2)``, ``object_velocity_field=u_s(6)`` and
+  ``object_force_field=F(6)``: two particles per cell, as ours, and the force of Eq. (23) on each
+  written per cell. It reads 1 + 2 + 6 values per cell and writes 6. Ours does more still: it
+  computes ``U_s`` from the particles' velocities and sums the force *and torque* per particle,
+  which lbmpy leaves to another kernel.
 * Two pdf fields ``src``/``dst`` (pull, stream-collide fused), ``layout="fzyx"`` (x innermost),
   one ghost layer; the periodic ghost copy is done here (:func:`periodic_ghost_copy`, numba),
   timed separately and reported both ways.
@@ -30,6 +37,8 @@ from benchmarks.machine import simd
 
 Q = 15
 DTYPE = {"fp64": "float64", "fp32": "float32"}
+KINDS = ("srt", "psm", "psm2")
+PARTICLES_PER_CELL = {"psm": 1, "psm2": 2}
 
 
 def available() -> bool:
@@ -55,7 +64,10 @@ def peer_config(threads: int, vectorize: bool = True) -> dict:
         "stencil": "D3Q15",
         "srt": "LBMConfig(method=SRT, compressible=True, zero_centered=True)",
         "psm": "PSMConfig(fraction_field=B(1), object_velocity_field=u_s(3), solid_collision=1), "
-               "branch-free, 1 particle per cell",
+               "branch-free, 1 particle per cell, no force",
+        "psm2": "PSMConfig(fraction_field=B(1), individual_fraction_field=Bs(2), "
+                "object_velocity_field=u_s(6), object_force_field=F(6), max_particles_per_cell=2, "
+                "solid_collision=1), branch-free, 2 particles per cell, force per cell written",
         "layout": "fzyx, 1 ghost layer, two pdf fields (pull)",
         "target": target.name,
         "vectorize": bool(vectorize),
@@ -68,27 +80,35 @@ def peer_config(threads: int, vectorize: bool = True) -> dict:
 def build_kernel(kind: str, precision: str, threads: int, vectorize: bool = True):
     """Generate and compile one peer kernel; returns ``(kernel, seconds spent generating)``.
 
-    ``kind`` is ``"srt"`` or ``"psm"``; ``precision`` ``"fp64"`` or ``"fp32"``. The kernel is called
-    as ``kernel(src=..., dst=..., omega=...)`` (+ ``B=..., us=...`` for PSM) on arrays from
-    :func:`allocate`.
+    ``kind`` is ``"srt"``, ``"psm"`` or ``"psm2"`` (see the module notes); ``precision``
+    ``"fp64"`` or ``"fp32"``. The kernel is called as ``kernel(src=..., dst=..., omega=...)``
+    (+ the solid fields of :func:`allocate` for PSM) on arrays from :func:`allocate`.
     """
     import pystencils as ps
     import sympy as sp
     from lbmpy import LBMConfig, LBMOptimisation, LBStencil, Method, Stencil, create_lb_function
     from lbmpy.partially_saturated_cells import PSMConfig
 
-    if kind not in ("srt", "psm"):
-        raise ValueError(f"kind={kind!r}: choose 'srt' or 'psm'")
+    if kind not in KINDS:
+        raise ValueError(f"kind={kind!r}: choose one of {', '.join(KINDS)}")
     dtype = DTYPE[precision]
     t0 = time.perf_counter()
     stencil = LBStencil(Stencil.D3Q15)
     src = ps.fields(f"src({Q}): {dtype}[3D]", layout="fzyx")
     dst = ps.fields(f"dst({Q}): {dtype}[3D]", layout="fzyx")
     psm = None
-    if kind == "psm":
+    if kind != "srt":
+        particles = PARTICLES_PER_CELL[kind]
         frac = ps.fields(f"B(1): {dtype}[3D]", layout="fzyx")
-        u_s = ps.fields(f"us(3): {dtype}[3D]", layout="fzyx")
-        psm = PSMConfig(fraction_field=frac, object_velocity_field=u_s)
+        u_s = ps.fields(f"us({3 * particles}): {dtype}[3D]", layout="fzyx")
+        each = {}
+        if kind == "psm2":
+            each = {"max_particles_per_cell": particles,
+                    "individual_fraction_field": ps.fields(f"Bs({particles}): {dtype}[3D]",
+                                                           layout="fzyx"),
+                    "object_force_field": ps.fields(f"F({3 * particles}): {dtype}[3D]",
+                                                    layout="fzyx")}
+        psm = PSMConfig(fraction_field=frac, object_velocity_field=u_s, **each)
     target = _vector_target(ps) if vectorize else ps.Target.GenericCPU
     config = ps.CreateKernelConfig(target=target, default_dtype=dtype)
     config.cpu.openmp.enable = True
@@ -115,20 +135,39 @@ def allocate(kind: str, precision: str, shape: tuple[int, int, int],
 
     ``src``/``dst``: (nx+2, ny+2, nz+2, 15) zero-centred pdfs, zero = rest at rho = 1.
     PSM: ``B`` (…, 1) solid fraction (from ``solid``, shape ``shape``, in [0, 1]) and ``us`` (…, 3)
-    solid velocity (lattice units, 1e-3 in x inside solids). Values do not change the speed of
-    this branch-free kernel; they are realistic so no denormals or NaNs appear.
+    solid velocity (lattice units, 1e-3 in x inside solids). ``"psm2"`` also ``Bs`` (…, 2), the
+    fraction of each particle (the first one takes ``solid``), ``us`` (…, 6) and the force output
+    ``F`` (…, 6). Values do not change the speed of these branch-free kernels; they are
+    realistic so no denormals or NaNs appear.
     """
     dtype = np.dtype(DTYPE[precision])
     g = tuple(n + 2 for n in shape)
     fields = {"src": _fzyx(g, Q, dtype), "dst": _fzyx(g, Q, dtype)}
-    if kind == "psm":
+    if kind != "srt":
+        particles = PARTICLES_PER_CELL[kind]
         frac = _fzyx(g, 1, dtype)
-        u_s = _fzyx(g, 3, dtype)
+        u_s = _fzyx(g, 3 * particles, dtype)
         if solid is not None:
             frac[1:-1, 1:-1, 1:-1, 0] = solid
             u_s[1:-1, 1:-1, 1:-1, 0] = 1e-3 * solid
         fields["B"], fields["us"] = frac, u_s
+        if kind == "psm2":
+            fields["Bs"] = frac_each = _fzyx(g, particles, dtype)
+            frac_each[..., 0] = frac[..., 0]
+            fields["F"] = _fzyx(g, 3 * particles, dtype)
     return fields
+
+
+def solid_bytes(kind: str, precision: str) -> dict:
+    """Bytes per cell a peer kernel reads (and, for ``F``, writes) besides the populations."""
+    item = np.dtype(DTYPE[precision]).itemsize
+    if kind == "srt":
+        return {}
+    particles = PARTICLES_PER_CELL[kind]
+    out = {"B": item, "u_s": 3 * particles * item}
+    if kind == "psm2":
+        out.update(B_each=particles * item, force_written=3 * particles * item)
+    return out
 
 
 @numba.njit(parallel=True, cache=True)

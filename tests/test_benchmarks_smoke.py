@@ -54,6 +54,29 @@ def test_peer_ratio_per_repetition_pairs_each_repetition_with_the_peers_next_one
     assert stopped["peer_ratio_per_repetition"] == pytest.approx([2.5])
 
 
+def test_psm_entries_compare_with_both_peers_and_count_their_bytes():
+    # pure logic: the second PSM peer (two particles per cell, force written) gets its own
+    # fields; its bytes per update are 240 B of pdfs + B, Bs (2), u_s (6) read + F (6) written
+    from benchmarks.lbm_bench import _peer_entry
+    from benchmarks.lbmpy_peer import solid_bytes
+
+    assert sum(solid_bytes("psm", "fp64").values()) == 4 * 8
+    assert sum(solid_bytes("psm2", "fp64").values()) == (1 + 2 + 6 + 6) * 8
+    assert sum(solid_bytes("psm2", "fp32").values()) == (1 + 2 + 6 + 6) * 4
+    assert solid_bytes("srt", "fp64") == {}
+    light = {"mlups": 40.0, "mlups_with_ghost_copy": 36.0, "mlups_per_repetition": [40.0, 30.0]}
+    two = {"mlups": 16.0, "mlups_with_ghost_copy": 15.0, "mlups_per_repetition": [16.0, 10.0]}
+    mine = {"mlups": 60.0, "mlups_per_repetition": [60.0, 50.0]}
+    out = _peer_entry("psm", "fp64", {"peer": light, "peer_two": two}, 30.0, mine)
+    assert out["peer_ratio"] == pytest.approx(1.5)
+    assert out["peer_two_ratio"] == pytest.approx(3.75)
+    assert out["peer_two_ratio_per_repetition"] == pytest.approx([3.75, 5.0])
+    assert out["peer_bytes_per_update"] == 240 + 32
+    assert out["peer_two_bytes_per_update"] == 240 + 120
+    assert out["peer_two_name"] == "lbmpy psm2"
+    assert "peer_two_mlups" not in _peer_entry("bgk", "fp64", {"peer": light}, 30.0, mine)
+
+
 COUPLED_RUN_KEYS = {"ranks", "seconds_per_step", "lbm_steps_per_s", "step_time_split",
                     "lattice_time_split", "halo_fraction_of_step", "speedup", "efficiency"}
 
