@@ -1,8 +1,10 @@
 """Smoke tests of ``demlbm bench lbm`` (the harness runs on a tiny grid and reports every key)
 and ``demlbm bench coupled`` (two short coupled runs of the demo specimen).
 
-Asserts nothing about time (performance.md: tests never assert on time); the peer (lbmpy, an
-optional extra) and fp32 are skipped so that even a cold numba cache stays under 30 s.
+Asserts nothing about time (performance.md: tests never assert on time); the harness runs
+without the peer (lbmpy, an optional extra) and fp32 so that even a cold numba cache stays
+under 30 s. One test checks the force the two-particle peer kernel writes; it needs lbmpy and
+is skipped without it.
 """
 
 import json
@@ -111,3 +113,26 @@ def test_dram_fraction_counts_the_copys_write_allocate():
     # 100 MLUPS x 240 B = 24 GB/s against a copy counted at 36 GB/s that moved 54 GB/s
     assert abs(dram_fraction(100.0, 240, 36.0) - 24.0 / 54.0) < 1e-12
     assert dram_fraction(None, 240, 36.0) is None
+
+
+def test_two_particle_peer_writes_the_force_of_eq_23_per_particle():
+    # the bench's second PSM peer must do the per-cell work it is said to: a fluid at rest
+    # (rho = 1, u = 0) around two solids moving at U_1, U_2 with weights B_1, B_2 gets the
+    # force B_s rho (u - U_s) on each after one step (Eq. 23, our sign), to rounding.
+    # Runs only with the bench extra (lbmpy), which CI does not install.
+    pytest.importorskip("lbmpy")
+    import numpy as np
+
+    from benchmarks import lbmpy_peer
+
+    kernel, _ = lbmpy_peer.build_kernel("psm2", "fp64", threads=1)
+    f = lbmpy_peer.allocate("psm2", "fp64", (4, 4, 4))
+    u1, u2 = np.array([1e-3, 0.0, 0.0]), np.array([0.0, -2e-3, 5e-4])
+    f["B"][..., 0], f["Bs"][..., 0], f["Bs"][..., 1] = 0.7, 0.5, 0.2
+    f["us"][..., :3], f["us"][..., 3:] = u1, u2
+    lbmpy_peer.periodic_ghost_copy(f["src"])
+    kernel(src=f["src"], dst=f["dst"], omega=1.0 / 0.8,
+           **{k: v for k, v in f.items() if k not in ("src", "dst")})
+    force = f["F"][1:-1, 1:-1, 1:-1].reshape(-1, 6)
+    np.testing.assert_allclose(force[:, :3], np.broadcast_to(-0.5 * u1, (64, 3)), atol=1e-15)
+    np.testing.assert_allclose(force[:, 3:], np.broadcast_to(-0.2 * u2, (64, 3)), atol=1e-15)
