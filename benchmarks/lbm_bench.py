@@ -41,7 +41,10 @@ from benchmarks.machine import cpu_model, llvm_cpu, simd
 from benchmarks.packing import fcc_bed, paper_monolayer, solid_indicator
 from benchmarks.roofline import ITEMSIZE, Q, dram_fraction, population_bytes, roofline_mlups
 
-DEFAULT_SIDE = 208  # 9.0 M cells: 2.16 GB of fp64 / 1.08 GB of fp32 populations (two grids)
+#: 9.0 M cells: 2.16 GB of fp64 / 1.08 GB of fp32 populations (two grids). The fp64 PSM
+#: measurement holds the most at once, about 9.4 GB: ours in both schemes (3.5 GB with
+#: eps/ids), lbmpy's PSM (34 values per cell, 2.5 GB) and its two-particle PSM (45, 3.3 GB)
+DEFAULT_SIDE = 208
 PEER_KIND = {"bgk": "srt", "psm": "psm"}
 #: the second peer of a kernel: lbmpy's PSM with two particles per cell and the force written
 PEER_TWO_KIND = {"psm": "psm2"}
