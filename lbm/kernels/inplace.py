@@ -53,6 +53,7 @@ from lbm.kernels.rows import (
     _bgk15,
     _psm15,
     block_has_solid,
+    block_scratch,
     force_block,
     inverse_period,
     row_buffer,
@@ -188,13 +189,13 @@ def _shift(lo, d):
 
 @njit(**NOALIAS)
 def _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels, omegas,
-           period, iperiod, window, acc, chunk, st, ob, cells):
+           period, iperiod, window, acc, chunk, st, ob, scratch):
     """The rows of plane ``z`` in ``window`` (see :func:`inplace_step`): per block of at most
     ``S`` cells of a row, the PSM solid data (:func:`lbm.kernels.rows.solid_block`) where it
     is covered, the cells (direction array r at ``offs[r] + i``; the module notes say what it
     holds in an odd and an even step; the moments go to ``ob``), the force sums into
-    ``acc[chunk]`` and the statistics into ``st``. ``cells`` (S,) int64 is scratch for the
-    list of second-slot cells of a block (:func:`lbm.kernels.rows.second_slot_cells`)."""
+    ``acc[chunk]`` and the statistics into ``st``. ``scratch`` is the block's int64 scratch
+    (:func:`lbm.kernels.rows.block_scratch`: the slot-1 runs and the second-slot cells)."""
     vol = nz * ny * nx
     for y in range(window[2], window[3]):
         row = _offsets(z, y, nz, ny, nx, odd)
@@ -202,10 +203,10 @@ def _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels, 
             n = min(S, window[1] - xb)
             e0 = (z * ny + y) * nx + xb
             solid = psm and block_has_solid(epsf, e0, vol, n)
-            m = 0
+            m1 = m = 0
             if solid:
-                m = solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas,
-                                period, iperiod, ob, cells)
+                m1, m = solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels,
+                                    omegas, period, iperiod, ob, scratch)
             # odd steps: the end cells of the row, whose x neighbours wrap, are
             # segments of their own (through the same loops: one copy of each)
             lo = 1 if odd and xb == 0 else 0
@@ -232,7 +233,7 @@ def _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels, 
                         _store(fs, offs, i, _opposite(_bgk(_load(fs, offs, i), om, omm, ob, i)))
             if solid:
                 force_block(ob, idsf, e0, vol, 0, n, xb, y, z, centres, period,
-                            iperiod, acc, chunk, cells, m)
+                            iperiod, acc, chunk, scratch, m1, m)
             stats_block(ob, n, st)
 
 
@@ -274,11 +275,11 @@ def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, cent
     nchunk = acc.shape[0]
     for c in prange(nchunk):
         ob = row_buffer(buf)
-        cells = np.empty(S, np.int64)
+        scratch = block_scratch()
         for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
             st = stats[z]
             st[0] = np.inf
             st[1] = 0.0
             st[2] = 0.0
             _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels,
-                   omegas, period, iperiod, window, acc, c, st, ob, cells)
+                   omegas, period, iperiod, window, acc, c, st, ob, scratch)

@@ -13,6 +13,7 @@ from lbm.kernels.rows import (
     OPT,
     S,
     block_has_solid,
+    block_scratch,
     collide_block,
     force_block,
     inverse_period,
@@ -76,7 +77,7 @@ def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, force_
         base = np.empty(Q, np.int64)
         pend = np.empty(Q * LINE_BYTES // 4, f.dtype)
         pnext = np.full(Q, -1, np.int64)
-        cells = np.empty(S, np.int64)
+        scratch = block_scratch()
         for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
             st = stats[z]
             st[0] = np.inf
@@ -90,11 +91,11 @@ def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, force_
                     n = min(S, nx - xb)
                     e0 = (z * ny + y) * nx + xb
                     if block_has_solid(epsf, e0, vol, n):
-                        m = solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels,
-                                        omegas, period, iperiod, ob, cells)
+                        m1, m = solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres,
+                                            vels, omegas, period, iperiod, ob, scratch)
                         collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, True)
                         force_block(ob, idsf, e0, vol, max(fx0 - xb, 0), min(fx1 - xb, n), xb,
-                                    y, z, centres, period, iperiod, acc, c, cells, m)
+                                    y, z, centres, period, iperiod, acc, c, scratch, m1, m)
                     else:
                         collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, False)
                     stats_block(ob, n, st)

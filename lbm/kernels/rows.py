@@ -592,19 +592,39 @@ def block_has_solid(epsf, e0, vol, n):
     return s > 0.0
 
 
+#: layout of the int64 scratch of a row block (:func:`block_scratch`): the list of
+#: second-slot cells at 0 (:func:`second_slot_cells`), the starts of the slot-1 runs at
+#: ``RUN_START`` (one more entry: the block's end) and their particles at ``RUN_KEY``
+#: (:func:`slot1_runs`)
+RUN_START, RUN_KEY = S, 2 * S + 1
+SCRATCH = 3 * S + 1
+
+
 @njit(inline="always", **OPT)
-def _run_end(cov, c0, ids, i0, x, x1):
-    """End of the run of cells ``x <= x' < end <= x1`` that are all empty (``cov[c0 + x'] <= 0``)
-    or all covered by the same particle ``ids[i0 + x']``."""
-    covered = cov[uint64(c0 + x)] > 0.0
-    p = ids[uint64(i0 + x)]
-    end = x + 1
-    while end < x1:
-        c = cov[uint64(c0 + end)] > 0.0
-        if c != covered or (covered and ids[uint64(i0 + end)] != p):
-            break
-        end += 1
-    return end
+def block_scratch():
+    """The int64 scratch of a row block (layout: ``RUN_START``, ``RUN_KEY``)."""
+    return np.empty(SCRATCH, np.int64)
+
+
+@njit(**ROW)
+def slot1_runs(epsf, idsf, e0, n, scratch):
+    """Cut cells ``e0 + x`` (``0 <= x < n``) into runs of one slot-1 particle, or of empty cells
+    (``epsf <= 0``, particle -1); returns the number of runs ``m1``. Run ``r`` covers
+    ``scratch[RUN_START + r] <= x < scratch[RUN_START + r + 1]`` with particle
+    ``scratch[RUN_KEY + r]``. Branch-free: each cell writes the slot of the run it would
+    start, and the count moves on only where the particle changes. :func:`solid_block` and
+    :func:`force_block` both walk this list, so the runs are found once per block, not once
+    per pass (and without the mispredicted exit of a search loop at the end of each run)."""
+    prev = np.int64(-2)
+    m1 = 0
+    for x in range(n):
+        key = np.int64(idsf[uint64(e0 + x)]) if epsf[uint64(e0 + x)] > 0.0 else np.int64(-1)
+        scratch[uint64(RUN_START + m1)] = x
+        scratch[uint64(RUN_KEY + m1)] = key
+        m1 += key != prev
+        prev = key
+    scratch[uint64(RUN_START + m1)] = n
+    return m1
 
 
 @njit(inline="always", **OPT)
@@ -620,7 +640,8 @@ def _lever_x(rx0, k, px, ipx):
 @njit(**ROW)
 def second_slot_cells(epsf, i1, n, cells):
     """Local indices ``x`` of the cells whose second slot is covered (``epsf[i1 + x] > 0``,
-    ``0 <= x < n``) into ``cells[:m]``, in order; returns ``m``. Branch-free: the slot-2 runs
+    ``0 <= x < n``) into ``cells[:m]`` (the start of the block scratch), in order; returns
+    ``m``. Branch-free: the slot-2 runs
     are short (the bed of ``demlbm bench lbm``: 39 runs per row of 160 cells, 18% of the
     cells covered), so a branch on each cell would change direction every fourth cell."""
     m = 0
@@ -632,7 +653,7 @@ def second_slot_cells(epsf, i1, n, cells):
 
 @njit(**ROW)
 def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, period, iperiod,
-                ob, cells):
+                ob, scratch):
     """PSM weights and solid velocities of cells ``xb + x`` (``0 <= x < n``) into ``ob``.
 
     Same quantities as :func:`solid_row`; an empty slot (``eps = 0``) gets weight and velocity
@@ -641,13 +662,14 @@ def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, per
     eps_2)``). The velocities ``U_s = v + omega x r`` (``r`` from the particle centre):
 
     * slot 1 (most cells, long runs): one branch-free loop per run of cells of one particle
-      (or of empty cells, ``U_s = 0``), along which ``U_x`` is constant and ``U_y``, ``U_z``
-      depend on ``r_x`` only; computed in the type of ``ob`` (the particle data per run in
-      float64);
+      (or of empty cells, ``U_s = 0``; the runs of :func:`slot1_runs`), along which ``U_x`` is
+      constant and ``U_y``, ``U_z`` depend on ``r_x`` only; computed in the type of ``ob``
+      (the particle data per run in float64);
     * slot 2 (a few cells around each contact, in short runs): cell by cell in float64 over
-      the list :func:`second_slot_cells` leaves in ``cells``.
+      the list :func:`second_slot_cells` leaves in ``scratch``.
 
-    Returns the length of that list, which :func:`force_block` takes.
+    Returns ``(m1, m)``, the number of slot-1 runs and of second-slot cells; with
+    ``scratch`` they are what :func:`force_block` takes.
     """
     one, t = typed(1.0, ob), typed(tm, ob)
     zero = typed(0.0, ob)
@@ -662,12 +684,12 @@ def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, per
         ob[uint64(R_V2 * S + x)] = zero
         ob[uint64((R_V2 + 1) * S + x)] = zero
         ob[uint64((R_V2 + 2) * S + x)] = zero
-    x = 0
-    while x < n:
-        end = _run_end(epsf, e0, idsf, e0, x, n)
+    m1 = slot1_runs(epsf, idsf, e0, n, scratch)
+    for r in range(m1):
+        p = scratch[uint64(RUN_KEY + r)]
+        x, end = scratch[uint64(RUN_START + r)], scratch[uint64(RUN_START + r + 1)]
         cx = ux = uy = uz = ky = kz = 0.0  # U = (ux, uy + ky r_x, uz + kz r_x)
-        if epsf[uint64(e0 + x)] > 0.0:
-            p = idsf[uint64(e0 + x)]
+        if p >= 0:
             cx = centres[p, 0]
             _, ry, rz = _min_image(0.0, y - centres[p, 1], z - centres[p, 2], period, iperiod)
             ox, oy, oz = omegas[p, 0], omegas[p, 1], omegas[p, 2]
@@ -683,10 +705,9 @@ def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, per
             ob[uint64(R_V1 * S + i)] = ux
             ob[uint64((R_V1 + 1) * S + i)] = uy + ky * rx
             ob[uint64((R_V1 + 2) * S + i)] = uz + kz * rx
-        x = end
-    m = second_slot_cells(epsf, vol + e0, n, cells)
+    m = second_slot_cells(epsf, vol + e0, n, scratch)
     for k in range(m):
-        i = cells[uint64(k)]
+        i = scratch[uint64(k)]
         p = idsf[uint64(vol + e0 + i)]
         rx, ry, rz = _min_image(xb + i - centres[p, 0], y - centres[p, 1], z - centres[p, 2],
                                 period, iperiod)
@@ -694,7 +715,7 @@ def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, per
         ob[uint64(R_V2 * S + i)] = typed(vx, ob)
         ob[uint64((R_V2 + 1) * S + i)] = typed(vy, ob)
         ob[uint64((R_V2 + 2) * S + i)] = typed(vz, ob)
-    return m
+    return m1, m
 
 
 @njit(**OPT)
@@ -724,22 +745,23 @@ def _min_image(rx, ry, rz, period, iperiod):
 
 @njit(**ROW)
 def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, period, iperiod, acc, chunk,
-                cells, m):
+                scratch, m1, m):
     """Eqs. (23)-(24) of local cells ``x0 <= x < x1`` into ``acc[chunk]`` (as :func:`solid_row`).
 
     Reads the pre-collision moments, the slot weights and the solid velocities of ``ob``. Slot
-    1: the cells of one run of a particle are summed in one vectorised reduction in the type
-    of ``ob``, then added to ``acc`` (float64) once. Along a run ``r_y`` and ``r_z`` are
+    1: the cells of one run of a particle (the ``m1`` runs :func:`solid_block` left in
+    ``scratch``, cut to ``x0:x1``) are summed in one vectorised reduction in the type of
+    ``ob``, then added to ``acc`` (float64) once. Along a run ``r_y`` and ``r_z`` are
     constant, so the torque ``sum r x F`` needs only ``sum F`` and ``sum r_x F_y``, ``sum r_x
     F_z`` (five sums instead of six, fewer products per cell). Slot 2: cell by cell in
-    float64, over the ``m`` cells of the list ``cells`` that :func:`solid_block` returned.
+    float64, over the ``m`` cells of the list in ``scratch``.
     """
     px, ipx = typed(period[0], ob), typed(iperiod[0], ob)
-    x = x0
-    while x < x1:
-        end = _run_end(ob, R_B1 * S, idsf, e0, x, x1)
-        if ob[uint64(R_B1 * S + x)] > 0.0:
-            p = idsf[uint64(e0 + x)]
+    for r in range(m1):
+        p = scratch[uint64(RUN_KEY + r)]
+        x = max(scratch[uint64(RUN_START + r)], x0)
+        end = min(scratch[uint64(RUN_START + r + 1)], x1)
+        if p >= 0 and x < end:
             cx = centres[p, 0]
             _, ry, rz = _min_image(0.0, y - centres[p, 1], z - centres[p, 2], period, iperiod)
             ry, rz = typed(ry, ob), typed(rz, ob)
@@ -759,9 +781,8 @@ def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, period, iperiod, a
                 qz += rx * fz
             tx, ty, tz = ry * sz - rz * sy, rz * sx - qz, qy - ry * sx
             _add6(acc, chunk, p, sx, sy, sz, tx, ty, tz)
-        x = end
     for k in range(m):
-        i = cells[uint64(k)]
+        i = scratch[uint64(k)]
         if i < x0 or i >= x1:
             continue
         p = idsf[uint64(vol + e0 + i)]
