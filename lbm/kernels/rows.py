@@ -641,9 +641,9 @@ def _lever_x(rx0, k, px, ipx):
 def second_slot_cells(epsf, i1, n, cells):
     """Local indices ``x`` of the cells whose second slot is covered (``epsf[i1 + x] > 0``,
     ``0 <= x < n``) into ``cells[:m]`` (the start of the block scratch), in order; returns
-    ``m``. Branch-free: the slot-2 runs
-    are short (the bed of ``demlbm bench lbm``: 39 runs per row of 160 cells, 18% of the
-    cells covered), so a branch on each cell would change direction every fourth cell."""
+    ``m``. Branch-free: the slot-2 runs are short (the bed of ``demlbm bench lbm``: 39 runs
+    per row of 160 cells, 18% of the cells covered), so a branch on each cell would change
+    direction every fourth cell."""
     m = 0
     for x in range(n):
         cells[uint64(m)] = x
