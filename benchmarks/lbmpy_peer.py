@@ -37,8 +37,11 @@ from benchmarks.machine import simd
 
 Q = 15
 DTYPE = {"fp64": "float64", "fp32": "float32"}
-KINDS = ("srt", "psm", "psm2")
-PARTICLES_PER_CELL = {"psm": 1, "psm2": 2}
+#: per kind, the per-cell fields besides the pdfs and their values per cell: fraction ``B``,
+#: solid velocities ``us`` (3 per particle), for ``"psm2"`` the fraction of each particle
+#: ``Bs`` and the force on each ``F`` (written; the others are read)
+SOLID_FIELDS = {"srt": {}, "psm": {"B": 1, "us": 3}, "psm2": {"B": 1, "Bs": 2, "us": 6, "F": 6}}
+KINDS = tuple(SOLID_FIELDS)
 
 
 def available() -> bool:
@@ -96,19 +99,15 @@ def build_kernel(kind: str, precision: str, threads: int, vectorize: bool = True
     stencil = LBStencil(Stencil.D3Q15)
     src = ps.fields(f"src({Q}): {dtype}[3D]", layout="fzyx")
     dst = ps.fields(f"dst({Q}): {dtype}[3D]", layout="fzyx")
+    solid = {name: ps.fields(f"{name}({n}): {dtype}[3D]", layout="fzyx")
+             for name, n in SOLID_FIELDS[kind].items()}
     psm = None
-    if kind != "srt":
-        particles = PARTICLES_PER_CELL[kind]
-        frac = ps.fields(f"B(1): {dtype}[3D]", layout="fzyx")
-        u_s = ps.fields(f"us({3 * particles}): {dtype}[3D]", layout="fzyx")
+    if solid:
         each = {}
-        if kind == "psm2":
-            each = {"max_particles_per_cell": particles,
-                    "individual_fraction_field": ps.fields(f"Bs({particles}): {dtype}[3D]",
-                                                           layout="fzyx"),
-                    "object_force_field": ps.fields(f"F({3 * particles}): {dtype}[3D]",
-                                                    layout="fzyx")}
-        psm = PSMConfig(fraction_field=frac, object_velocity_field=u_s, **each)
+        if "F" in solid:
+            each = {"max_particles_per_cell": SOLID_FIELDS[kind]["Bs"],
+                    "individual_fraction_field": solid["Bs"], "object_force_field": solid["F"]}
+        psm = PSMConfig(fraction_field=solid["B"], object_velocity_field=solid["us"], **each)
     target = _vector_target(ps) if vectorize else ps.Target.GenericCPU
     config = ps.CreateKernelConfig(target=target, default_dtype=dtype)
     config.cpu.openmp.enable = True
@@ -143,31 +142,20 @@ def allocate(kind: str, precision: str, shape: tuple[int, int, int],
     dtype = np.dtype(DTYPE[precision])
     g = tuple(n + 2 for n in shape)
     fields = {"src": _fzyx(g, Q, dtype), "dst": _fzyx(g, Q, dtype)}
-    if kind != "srt":
-        particles = PARTICLES_PER_CELL[kind]
-        frac = _fzyx(g, 1, dtype)
-        u_s = _fzyx(g, 3 * particles, dtype)
-        if solid is not None:
-            frac[1:-1, 1:-1, 1:-1, 0] = solid
-            u_s[1:-1, 1:-1, 1:-1, 0] = 1e-3 * solid
-        fields["B"], fields["us"] = frac, u_s
-        if kind == "psm2":
-            fields["Bs"] = frac_each = _fzyx(g, particles, dtype)
-            frac_each[..., 0] = frac[..., 0]
-            fields["F"] = _fzyx(g, 3 * particles, dtype)
+    fields.update({name: _fzyx(g, n, dtype) for name, n in SOLID_FIELDS[kind].items()})
+    if solid is not None and kind != "srt":
+        for name in ("B", "Bs"):
+            if name in fields:
+                fields[name][1:-1, 1:-1, 1:-1, 0] = solid
+        fields["us"][1:-1, 1:-1, 1:-1, 0] = 1e-3 * solid
     return fields
 
 
 def solid_bytes(kind: str, precision: str) -> dict:
-    """Bytes per cell a peer kernel reads (and, for ``F``, writes) besides the populations."""
+    """Bytes per cell a peer kernel reads (and, for ``F``, writes) besides the populations, per
+    field of :data:`SOLID_FIELDS`."""
     item = np.dtype(DTYPE[precision]).itemsize
-    if kind == "srt":
-        return {}
-    particles = PARTICLES_PER_CELL[kind]
-    out = {"B": item, "u_s": 3 * particles * item}
-    if kind == "psm2":
-        out.update(B_each=particles * item, force_written=3 * particles * item)
-    return out
+    return {name: n * item for name, n in SOLID_FIELDS[kind].items()}
 
 
 @numba.njit(parallel=True, cache=True)
