@@ -692,11 +692,8 @@ def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, per
         if p >= 0:
             cx = centres[p, 0]
             _, ry, rz = _min_image(0.0, y - centres[p, 1], z - centres[p, 2], period, iperiod)
-            ox, oy, oz = omegas[p, 0], omegas[p, 1], omegas[p, 2]
-            ux = vels[p, 0] + oy * rz - oz * ry
-            uy = vels[p, 1] - ox * rz
-            uz = vels[p, 2] + ox * ry
-            ky, kz = oz, -oy
+            ux, uy, uz = _rigid_velocity(vels, omegas, p, 0.0, ry, rz)  # U at r_x = 0
+            ky, kz = omegas[p, 2], -omegas[p, 1]
         ux, uy, uz, ky, kz = (typed(ux, ob), typed(uy, ob), typed(uz, ob), typed(ky, ob),
                               typed(kz, ob))
         rx0 = typed(xb + x - cx, ob)
