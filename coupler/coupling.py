@@ -84,6 +84,10 @@ class StepTimer:
         out["rest"] = max(out["total"] - sum(self.seconds.values()) / n, 0.0)
         return out
 
+    def steps_per_second(self) -> float | None:
+        """LBM steps per wall-clock second so far, or None before the first timed step."""
+        return self.steps / self.total if self.steps and self.total > 0.0 else None
+
 
 class CoupledStepper:
     """Advance LIGGGHTS and the lattice together, one LBM step at a time.

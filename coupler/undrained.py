@@ -160,9 +160,10 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
                 samples += 1
                 first = first or {k: row[k] for k in ("pore_pressure", "p", "q")}
                 next_sample = strain + b.sample_strain
+                rate = run.stepper.timer.steps_per_second()
                 recorder.bar.set_postfix_str(
-                    f"{1.0 / max(run.stepper.timer.split()['total'], 1e-12):.0f} LBM steps/s "
-                    f"u {row['pore_pressure']:.3g} Pa q {row['q']:.3g} Pa")
+                    ("" if rate is None else f"{rate:.0f} LBM steps/s ")
+                    + f"u {row['pore_pressure']:.3g} Pa q {row['q']:.3g} Pa")
                 if strain >= b.axial_strain_final:
                     break
             run.step()

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from coupler.coupling import TimeStepPlan
+from coupler.coupling import StepTimer, TimeStepPlan
 from coupler.skempton import lattice_fluid_fraction, skempton_b, slab_porosity
 
 
@@ -24,6 +24,15 @@ def test_time_step_plan_uses_integer_substeps_not_above_safe_step(lbm_dt, dem_ma
 def test_time_step_plan_rejects_non_positive_steps():
     with pytest.raises(ValueError, match="positive"):
         TimeStepPlan.plan(0.0, 1e-8)
+
+
+def test_step_rate_is_unknown_before_the_first_step_then_steps_over_seconds():
+    """The progress bar's rate: none before any step is timed (it once showed 1e12 steps/s),
+    then steps per second of wall clock, exactly."""
+    timer = StepTimer()
+    assert timer.steps_per_second() is None
+    timer.steps, timer.total = 10, 2.0
+    assert timer.steps_per_second() == 5.0
 
 
 def test_skempton_b_matches_paper_table2_theory_column():
