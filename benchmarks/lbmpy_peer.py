@@ -143,11 +143,10 @@ def allocate(kind: str, precision: str, shape: tuple[int, int, int],
     g = tuple(n + 2 for n in shape)
     fields = {"src": _fzyx(g, Q, dtype), "dst": _fzyx(g, Q, dtype)}
     fields.update({name: _fzyx(g, n, dtype) for name, n in SOLID_FIELDS[kind].items()})
-    if solid is not None and kind != "srt":
-        for name in ("B", "Bs"):
+    if solid is not None:
+        for name, scale in (("B", 1.0), ("Bs", 1.0), ("us", 1e-3)):
             if name in fields:
-                fields[name][1:-1, 1:-1, 1:-1, 0] = solid
-        fields["us"][1:-1, 1:-1, 1:-1, 0] = 1e-3 * solid
+                fields[name][1:-1, 1:-1, 1:-1, 0] = scale * solid
     return fields
 
 
