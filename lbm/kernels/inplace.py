@@ -29,8 +29,8 @@ arrays without run-time overlap checks. The two end cells of a row in an odd ste
 index wraps, are segments of their own through the same loops (each copy of them adds
 compile time). One call of :func:`_plane` does a whole z plane: a call that passes the 15
 arrays costs some 70 ns, which, paid for every segment of every row when the loops had a
-function of their own, cost several per cent of a step (measured in ``docs/lbm.md``,
-2026-12-17).
+function of their own, cost several per cent of a step (measured in
+``docs/lbm-performance.md``, 2026-12-17).
 """
 
 import numpy as np
