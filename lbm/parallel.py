@@ -100,7 +100,7 @@ from lbm.inplace import InPlacePopulations
 from lbm.kernels.stores import full_on_line
 from lbm.lattice import CS2, OPP, E, Q
 from lbm.platen_motion import PlatenMotion
-from lbm.solids import map_spheres
+from lbm.solids import map_spheres, numbered_as_given, row_order
 from lbm.solver import (
     _WALLS,
     FORCE_CHUNKS,
@@ -425,6 +425,8 @@ class ParallelFluid(PlatenMotion):
             src = np.concatenate(keep_src)
             cen = np.concatenate(keep_cen)
             cen[:, axis] -= lo                              # local coordinates
+        order = row_order(cen)                              # as FluidSolver's kernels
+        src, cen = src[order], cen[order]
         self._src = np.ascontiguousarray(src)
         self._centres = np.ascontiguousarray(cen)
         self._vels = np.ascontiguousarray(np.asarray(vels, float).reshape(n, 3)[src])
@@ -672,8 +674,8 @@ class ParallelFluid(PlatenMotion):
         restarts on any number of ranks, or serially."""
         forces = self._reduced_forces()
         strip = self._allreduce(self._strip)
-        f, eps, ids = (self.gather(a, root)
-                       for a in (self._populations(), self._eps, self._ids))
+        f, eps, ids = (self.gather(a, root) for a in (
+            self._populations(), self._eps, numbered_as_given(self._ids, self._src)))
         if self.rank != root:
             return None
         centres, vels, omegas, radii = self._particles_lu

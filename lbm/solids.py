@@ -159,6 +159,33 @@ def _clear_row(eps, ids, z, y):
     ids[1, z, y] = -1
 
 
+def row_order(centres):
+    """Permutation listing particles by the lattice cell of their centre, z slowest, then y,
+    then x; centres in one cell by their exact z, y, x. So it does not depend on the order
+    the particles come in, and neither does anything the solver computes with it.
+
+    The bulk kernels walk the lattice plane by plane and row by row, and read the data of
+    each particle they meet (centre, velocities, force sums). In this order the particles of
+    one row sit together in memory, in any order they were given: on the benchmark's FCC bed
+    at 208^3 on 2 threads the in-place PSM step took 10.1 ns per cell sorted against 13.4 in
+    the bed's own x-major order and 15.1 shuffled (fp64; ``docs/lbm-performance.md``,
+    session 14).
+
+    ``centres`` (N, 3) in cell-index coordinates (columns x, y, z).
+    """
+    c = np.asarray(centres, dtype=np.float64).reshape(-1, 3)
+    cells = np.rint(c)
+    return np.lexsort((c[:, 0], c[:, 1], c[:, 2], cells[:, 0], cells[:, 1], cells[:, 2]))
+
+
+def numbered_as_given(ids, src):
+    """``ids`` (kernel particle indices, -1 where empty) renumbered with ``src``, the caller's
+    index of each kernel particle (``-1`` stays ``-1``)."""
+    lookup = np.full(len(src) + 1, -1, dtype=ids.dtype)  # ids of -1 pick the last entry
+    lookup[:-1] = src
+    return lookup[ids]
+
+
 @njit(parallel=True, cache=True, fastmath=FASTMATH, error_model="numpy")
 def map_spheres(centres, radii, periodic, eps, ids):
     """Fill the covering fractions and particle indices of every cell.

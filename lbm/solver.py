@@ -29,7 +29,7 @@ from lbm.kernels.psm import psm_step
 from lbm.kernels.stores import full_on_line
 from lbm.lattice import CS2, Q
 from lbm.platen_motion import PlatenMotion, PlatenState  # noqa: F401  (PlatenState: public here)
-from lbm.solids import map_spheres
+from lbm.solids import map_spheres, numbered_as_given, row_order
 from lbm.walls import move_rectangle, wall_step
 
 MAGIC = 3.0 / 16.0
@@ -208,10 +208,14 @@ class FluidSolver(PlatenMotion):
         self.time_split["mapping"] += time.perf_counter() - t0
 
     def _set_particle_arrays(self, centres, vels, omegas, radii):
-        self._centres = np.ascontiguousarray(centres)
-        self._vels = np.ascontiguousarray(vels)
-        self._omegas = np.ascontiguousarray(omegas)
-        self._radii = np.ascontiguousarray(radii)
+        """Keep the particles (lattice units) as given, for :meth:`state`, and hand the
+        kernels a copy in :func:`lbm.solids.row_order` (``_src``: the given index of each
+        kernel particle; forces are put back in the given order)."""
+        self._particles_lu = tuple(np.array(a, dtype=np.float64)
+                                   for a in (centres, vels, omegas, radii))
+        self._src = row_order(centres)
+        self._centres, self._vels, self._omegas, self._radii = (
+            np.ascontiguousarray(a[self._src]) for a in self._particles_lu)
         self._acc = np.zeros((self._force_chunks(), len(centres), 6))
         self._particle_force = np.zeros((len(centres), 6))
         map_spheres(self._centres, self._radii, self._period > 0, self._eps, self._ids)
@@ -272,7 +276,7 @@ class FluidSolver(PlatenMotion):
                 collide_stream(self, len(self._centres) > 0, self._force_box(), self._rect)
             t1 = time.perf_counter()
             self.time_split["kernel"] += t1 - t0
-            self._particle_force = self._acc.sum(axis=0)
+            self._particle_force[self._src] = self._acc.sum(axis=0)
             if self.walls:
                 self._book_wall_step(self._wacc.sum(axis=0))
             self.time_split["forces"] += time.perf_counter() - t1
@@ -348,24 +352,30 @@ class FluidSolver(PlatenMotion):
         return self._eps.astype(np.float64).sum(axis=0)
 
     # ---- checkpoint -----------------------------------------------------------------------
-    _STATE_KEYS = ("_eps", "_ids", "_centres", "_vels", "_omegas", "_radii", "_rect",
-                   "_strip", "_platen_lu", "_platen_v_lu", "_body_force", "_particle_force",
-                   "_platen_force")
+    #: checkpointed as they are; :meth:`state` adds the particles and their map
+    _STATE_KEYS = ("_rect", "_strip", "_platen_lu", "_platen_v_lu", "_body_force",
+                   "_particle_force", "_platen_force")
+    _PARTICLE_KEYS = ("centres", "vels", "omegas", "radii")
 
     def state(self):
         """Checkpoint: dict of numpy arrays; :meth:`load_state` continues bit-identically.
 
         ``f`` is the (Q, nz, ny, nx) post-collision populations in either scheme;
-        ``f_streamed`` says where an in-place run stood in its pair of steps.
+        ``f_streamed`` says where an in-place run stood in its pair of steps. The particles
+        (lattice units) are in the order they were given, and ``ids`` numbers them so.
         """
         d = {k.lstrip("_"): np.array(getattr(self, k), copy=True) for k in self._STATE_KEYS}
+        d.update(zip(self._PARTICLE_KEYS, (a.copy() for a in self._particles_lu), strict=True))
+        d["eps"] = self._eps.copy()
+        d["ids"] = numbered_as_given(self._ids, self._src)
         d["f"] = np.array(self._populations(), copy=True)
         d["f_streamed"] = np.array(self.scheme == "aa" and self._inplace.streamed)
         d["step_count"] = np.array(self.step_count)
         return d
 
     def load_state(self, d):
-        """Restore a :meth:`state` dict (same shape and precision, either scheme)."""
+        """Restore a :meth:`state` dict (same shape and precision, either scheme). The
+        particles are mapped again, which gives the saved ``eps`` and ``ids``."""
         nx, ny, nz = self.shape
         dtype = _PRECISIONS[self.precision]
         if d["f"].shape != (Q, nz, ny, nx) or d["f"].dtype != dtype:
@@ -375,7 +385,7 @@ class FluidSolver(PlatenMotion):
             self._inplace.assign(d["f"], streamed=bool(d.get("f_streamed", False)))
         else:
             self._f[...] = d["f"]
+        self._set_particle_arrays(*(d[k] for k in self._PARTICLE_KEYS))
         for k in self._STATE_KEYS:
             setattr(self, k, np.array(d[k.lstrip("_")], copy=True))
-        self._acc = np.zeros((self._force_chunks(), len(self._centres), 6))
         self.step_count = int(d["step_count"])

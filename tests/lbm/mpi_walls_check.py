@@ -16,7 +16,10 @@ runs :class:`lbm.solver.FluidSolver` alongside and compares:
   (summation order only);
 * restart: the parallel state at step 100 (:meth:`ParallelFluid.state`, a global
   checkpoint), loaded into a new decomposed lattice, continues to the same step-200
-  populations bit for bit; the serial state loaded into a decomposed lattice too.
+  populations bit for bit; the serial state loaded into a decomposed lattice, and the
+  parallel state loaded into a serial solver, too (within the population bound above);
+  the two checkpoints hold the same particle map (``eps``, and ``ids`` numbering the
+  particles as given).
 
 ``--scheme aa`` runs both solvers in place (y blocks only; with ``--steps`` odd at half
 time, e.g. 202, the checkpoint falls after an odd step).
@@ -133,6 +136,11 @@ def run_case(comm, dims, steps, scheme):
             ser.platen_forces_si(), ser.platen_pore_pressures_si()
         s_fforce = ser._particle_force
         f_ser = ser.state()["f"]
+        # the decomposed checkpoint continued serially
+        ser_again = FluidSolver(SHAPE, UNITS, walls=True, scheme=scheme)
+        ser_again.load_state(ckpt)
+        advance(ser_again, steps // 2, steps)
+        f_ser_again = ser_again.state()["f"]
         diff = np.abs(f_par - f_ser)
         scale = np.abs(f_ser).max()
         out = {"dims": list(par.dims), "ranks": comm.Get_size(), "steps": steps,
@@ -151,6 +159,9 @@ def run_case(comm, dims, steps, scheme):
                "particle_force_rel_diff": rel(fforce[:, :3], s_fforce[:, :3]),
                "particle_torque_rel_diff": rel(fforce[:, 3:], s_fforce[:, 3:]),
                "restart_bitwise_equal": bool(np.array_equal(f_again, f_par)),
+               "checkpoint_maps_equal": bool(np.array_equal(ckpt["eps"], ser_state["eps"])
+                                             and np.array_equal(ckpt["ids"], ser_state["ids"])),
+               "parallel_to_serial_max_abs_diff": float(np.abs(f_ser_again - f_ser).max()),
                "restart_mass_rel_diff": abs(mass_again - mass) / mass}
     # the serial checkpoint continued on the decomposed lattice
     from_serial = ParallelFluid(SHAPE, UNITS, comm=comm, dims=dims, walls=True,
@@ -165,6 +176,8 @@ def run_case(comm, dims, steps, scheme):
         out["bound_populations_abs"] = bound
         out["ok"] = bool(out["populations_max_abs_diff"] <= bound
                          and out["serial_restart_max_abs_diff"] <= bound
+                         and out["parallel_to_serial_max_abs_diff"] <= bound
+                         and out["checkpoint_maps_equal"]
                          and out["restart_bitwise_equal"]
                          and out["rect_final"] == out["rect_serial"]
                          and out["rect_final"] != out["rect_start"]

@@ -3,7 +3,13 @@
 import numpy as np
 import pytest
 
-from lbm.solids import cell_fraction, cube_fraction_below_plane, map_spheres
+from lbm.solids import (
+    cell_fraction,
+    cube_fraction_below_plane,
+    map_spheres,
+    numbered_as_given,
+    row_order,
+)
 
 
 def _map(centres, radii, shape=(24, 24, 24), periodic=(True, True, True)):
@@ -64,3 +70,21 @@ def test_sphere_wraps_across_periodic_boundary_and_is_clipped_otherwise():
     assert abs(eps.astype(np.float64).sum() / vol - 1) < 0.01
     eps, _ = _map([[-0.5, 12.0, 12.0]], [3.0], periodic=(False, True, True))
     assert 0.3 < eps.astype(np.float64).sum() / vol < 0.7
+
+
+def test_row_order_goes_plane_by_plane_then_row_by_row_whatever_the_given_order():
+    # cells (x, y, z): (5, 1, 0), (1, 0, 1), (0, 1, 0), (3, 1, 0), and (3, 1, 0) again
+    centres = np.array([[5.2, 1.0, 0.1], [1.0, 0.0, 1.0], [0.0, 1.0, 0.0], [3.1, 1.2, 0.4],
+                        [2.9, 1.0, 0.2]])
+    assert row_order(centres).tolist() == [2, 4, 3, 0, 1]  # one cell: by exact z
+    shuffled = centres[[3, 0, 4, 1, 2]]
+    np.testing.assert_array_equal(shuffled[row_order(shuffled)], centres[row_order(centres)])
+    assert row_order(np.zeros((0, 3))).size == 0
+
+
+def test_numbered_as_given_renumbers_particles_and_keeps_empty_cells():
+    ids = np.array([[0, -1, 2], [1, 1, -1]], np.int32)
+    out = numbered_as_given(ids, np.array([7, 3, 5]))
+    assert out.dtype == np.int32 and out.tolist() == [[7, -1, 5], [3, 3, -1]]
+    empty = np.full((2, 3), -1, np.int32)
+    assert numbered_as_given(empty, np.zeros(0, np.int64)).tolist() == empty.tolist()

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from lbm.diagnostics import LatticeInstability
+from lbm.solids import map_spheres
 from lbm.solver import FluidSolver, PlatenState
 from lbm.units import UnitConverter
 
@@ -90,3 +91,39 @@ def test_fully_periodic_solver_conserves_total_mass_with_moving_sphere():
                         np.zeros((1, 3)), np.array([3 * DX]))
         s.step(1)
     assert abs(s.fluid_mass_lu() / m0 - 1) < 1e-13
+
+
+@pytest.mark.parametrize("scheme", ["aa", "pull"])
+@pytest.mark.parametrize("walls", [False, True])
+def test_results_do_not_depend_on_the_order_particles_are_given_in(scheme, walls):
+    """The kernels take the particles in row order (lbm.solids.row_order) whatever order
+    they come in: the fluid is bit-identical, the forces come back in the given order, and
+    the checkpoint's map numbers the particles as given (14 spheres, 5% of the cells with
+    two of them)."""
+    rng = np.random.default_rng(3)
+    n, shape = 14, (24, 20, 16)
+    pos = rng.uniform(0.0, 1.0, (n, 3)) * np.array(shape) * DX
+    radii = rng.uniform(2.0, 3.5, n) * DX
+    vel = UNITS.velocity_to_si(rng.normal(0.0, 0.005, (n, 3)))
+    spin = UNITS.angular_velocity_to_si(rng.normal(0.0, 0.001, (n, 3)))
+    runs = []
+    for order in (np.arange(n), rng.permutation(n)):
+        s = FluidSolver(shape, UNITS, walls=walls, scheme=scheme)
+        if walls:
+            s.set_platens(PlatenState(position=np.array([1.4, 22.3, 1.2, 18.6]) * DX,
+                                      velocity=UNITS.velocity_to_si(
+                                          np.array([1e-3, -1e-3, 0.0, 5e-4]))))
+        for _ in range(3):
+            s.set_particles(pos[order], vel[order], spin[order], radii[order])
+            s.step(2)
+        force, torque = np.empty((n, 3)), np.empty((n, 3))
+        force[order], torque[order] = s.particle_forces_si(), s.particle_torques_si()
+        state = s.state()
+        eps, ids = np.zeros((2, 16, 20, 24), np.float32), np.full((2, 16, 20, 24), -1, np.int32)
+        map_spheres(state["centres"], state["radii"], s._period > 0, eps, ids)
+        np.testing.assert_array_equal(state["eps"], eps)
+        np.testing.assert_array_equal(state["ids"], ids)
+        runs.append((state["f"], force, torque, np.where(ids >= 0, order[ids], -1)))
+    assert (runs[0][3][1] >= 0).any()  # cells with a second particle
+    for given, shuffled in zip(*runs, strict=True):
+        np.testing.assert_array_equal(given, shuffled)
