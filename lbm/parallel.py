@@ -397,7 +397,8 @@ class ParallelFluid(PlatenMotion):
         t0 = time.perf_counter()
         # the same conversion as FluidSolver.set_particles, so the centres are identical
         self._set_particle_arrays(*particles_to_lu(self.units, self.origin, positions,
-                                                   velocities, omegas, radii))
+                                                   velocities, omegas, radii, self.shape,
+                                                   self.walls))
         self.time_split["mapping"] += time.perf_counter() - t0
 
     def _set_particle_arrays(self, centres, vels, omegas, radii):

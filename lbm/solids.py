@@ -159,6 +159,28 @@ def _clear_row(eps, ids, z, y):
     ids[1, z, y] = -1
 
 
+def check_periodic_reach(radii, periodic_lengths):
+    """ValueError if a sphere reaches its own periodic image along one of the axes of
+    ``periodic_lengths`` ({axis name: length in cells}; ``radii`` in cells).
+
+    The cells a sphere covers lie within ``R + sqrt(3)/2`` of its centre. Below half the
+    period a row meets each sphere once (which :func:`map_spheres` assumes) and no run of
+    cells along x crosses the half period, so the kernels take one minimum image per run
+    (:func:`lbm.kernels.rows.solid_block`).
+    """
+    radii = np.asarray(radii, dtype=np.float64)
+    if radii.size == 0:
+        return
+    reach = float(radii.max()) + _HALF_DIAG
+    for axis, length in periodic_lengths.items():
+        if reach >= 0.5 * length:
+            raise ValueError(
+                f"a sphere of radius {reach - _HALF_DIAG:.4g} cells reaches its own periodic "
+                f"image along {axis} ({length} cells): the radius plus half a cell diagonal "
+                f"({reach:.4g}) must stay below half the box ({0.5 * length:g}); lengthen the "
+                f"box along {axis} or put platens there")
+
+
 def row_order(centres):
     """Permutation listing particles by the lattice cell of their centre, z slowest, then y,
     then x; centres in one cell by their exact z, y, x. So it does not depend on the order

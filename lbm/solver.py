@@ -29,7 +29,7 @@ from lbm.kernels.psm import psm_step
 from lbm.kernels.stores import full_on_line
 from lbm.lattice import CS2, Q
 from lbm.platen_motion import PlatenMotion, PlatenState  # noqa: F401  (PlatenState: public here)
-from lbm.solids import map_spheres, numbered_as_given, row_order
+from lbm.solids import check_periodic_reach, map_spheres, numbered_as_given, row_order
 from lbm.walls import move_rectangle, wall_step
 
 MAGIC = 3.0 / 16.0
@@ -56,9 +56,14 @@ def threads_for(cells):
         numba.set_num_threads(threads)
 
 
-def particles_to_lu(units, origin, positions, velocities, omegas, radii):
+def particles_to_lu(units, origin, positions, velocities, omegas, radii, shape, walls):
     """Check SI particle arrays ((N,3), (N,3), (N,3), (N,)) and convert them to the kernels'
-    lattice coordinates: (centres, velocities, angular velocities, radii), cell i at i."""
+    lattice coordinates: (centres, velocities, angular velocities, radii), cell i at i.
+
+    ``shape`` (nx, ny, nz) and ``walls`` (the axes with platens, "xy", "y" or "") say which
+    of x and y are periodic, where no sphere may reach its own image
+    (:func:`lbm.solids.check_periodic_reach`).
+    """
     pos = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
     n = len(pos)
     vel = np.asarray(velocities, dtype=np.float64).reshape(n, 3)
@@ -68,8 +73,11 @@ def particles_to_lu(units, origin, positions, velocities, omegas, radii):
         raise ValueError("particle positions, velocities and omegas must be finite")
     if n and not (rad > 0).all():
         raise ValueError("particle radii must be positive")
+    rad_lu = units.length_to_lu(rad)
+    check_periodic_reach(rad_lu, {a: length for a, length in zip("xy", shape[:2], strict=True)
+                                  if a not in walls})
     return (units.length_to_lu(pos - origin) - 0.5, units.velocity_to_lu(vel),
-            units.angular_velocity_to_lu(om), units.length_to_lu(rad))
+            units.angular_velocity_to_lu(om), rad_lu)
 
 
 def collide_stream(lattice, solids: bool, force_box, rect) -> None:
@@ -204,7 +212,8 @@ class FluidSolver(PlatenMotion):
         """Set the particles (SI arrays (N,3), (N,3), (N,3), (N,)) and re-map the solids."""
         t0 = time.perf_counter()
         self._set_particle_arrays(*particles_to_lu(self.units, self.origin, positions,
-                                                   velocities, omegas, radii))
+                                                   velocities, omegas, radii, self.shape,
+                                                   self.walls))
         self.time_split["mapping"] += time.perf_counter() - t0
 
     def _set_particle_arrays(self, centres, vels, omegas, radii):

@@ -628,13 +628,15 @@ def slot1_runs(epsf, idsf, e0, n, scratch):
 
 
 @njit(inline="always", **OPT)
-def _lever_x(rx0, k, px, ipx):
-    """``r_x`` of the cell ``k`` cells after the first of a run (``rx0``), minimum image, in
-    the type of ``rx0``. ``k`` is converted from int32: AVX2 has no vector conversion of
-    int64 to float, and the scalar conversions per lane had cost more than the rest of the
-    run loops (fp32 force sums over one 160-cell run: 1.9 -> 1.4 ns per cell)."""
-    rx = rx0 + typed(np.int32(k), rx0)
-    return rx - px * np.rint(rx * ipx)
+def _lever_x(rx0, k):
+    """``r_x`` of the cell ``k`` cells after the first of a run, ``rx0 + k``, in the type of
+    ``rx0`` (the first cell's minimum image: the cells a particle covers are within ``R +
+    sqrt(3)/2`` of its centre, less than half a periodic length, which
+    :func:`lbm.solids.check_periodic_reach` makes sure of, so no run crosses the half period).
+    ``k`` is converted from int32: AVX2 has no vector conversion of int64 to float, and the
+    scalar conversions per lane had cost more than the rest of the run loops (fp32 force sums
+    over one 160-cell run: 1.9 -> 1.4 ns per cell)."""
+    return rx0 + typed(np.int32(k), rx0)
 
 
 @njit(**ROW)
@@ -673,7 +675,6 @@ def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, per
     """
     one, t = typed(1.0, ob), typed(tm, ob)
     zero = typed(0.0, ob)
-    px, ipx = typed(period[0], ob), typed(iperiod[0], ob)
     for x in range(n):
         e1 = typed(epsf[uint64(e0 + x)], ob)
         e2 = typed(epsf[uint64(vol + e0 + x)], ob)
@@ -688,17 +689,16 @@ def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, per
     for r in range(m1):
         p = scratch[uint64(RUN_KEY + r)]
         x, end = scratch[uint64(RUN_START + r)], scratch[uint64(RUN_START + r + 1)]
-        cx = ux = uy = uz = ky = kz = 0.0  # U = (ux, uy + ky r_x, uz + kz r_x)
+        rx0 = ux = uy = uz = ky = kz = 0.0  # U = (ux, uy + ky r_x, uz + kz r_x)
         if p >= 0:
-            cx = centres[p, 0]
-            _, ry, rz = _min_image(0.0, y - centres[p, 1], z - centres[p, 2], period, iperiod)
+            rx0, ry, rz = _min_image(xb + x - centres[p, 0], y - centres[p, 1],
+                                     z - centres[p, 2], period, iperiod)
             ux, uy, uz = _rigid_velocity(vels, omegas, p, 0.0, ry, rz)  # U at r_x = 0
             ky, kz = omegas[p, 2], -omegas[p, 1]
-        ux, uy, uz, ky, kz = (typed(ux, ob), typed(uy, ob), typed(uz, ob), typed(ky, ob),
-                              typed(kz, ob))
-        rx0 = typed(xb + x - cx, ob)
+        rx0, ux, uy, uz, ky, kz = (typed(rx0, ob), typed(ux, ob), typed(uy, ob),
+                                   typed(uz, ob), typed(ky, ob), typed(kz, ob))
         for i in range(x, end):
-            rx = _lever_x(rx0, i - x, px, ipx)
+            rx = _lever_x(rx0, i - x)
             ob[uint64(R_V1 * S + i)] = ux
             ob[uint64((R_V1 + 1) * S + i)] = uy + ky * rx
             ob[uint64((R_V1 + 2) * S + i)] = uz + kz * rx
@@ -753,20 +753,18 @@ def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, period, iperiod, a
     F_z`` (five sums instead of six, fewer products per cell). Slot 2: cell by cell in
     float64, over the ``m`` cells of the list in ``scratch``.
     """
-    px, ipx = typed(period[0], ob), typed(iperiod[0], ob)
     for r in range(m1):
         p = scratch[uint64(RUN_KEY + r)]
         x = max(scratch[uint64(RUN_START + r)], x0)
         end = min(scratch[uint64(RUN_START + r + 1)], x1)
         if p >= 0 and x < end:
-            cx = centres[p, 0]
-            _, ry, rz = _min_image(0.0, y - centres[p, 1], z - centres[p, 2], period, iperiod)
-            ry, rz = typed(ry, ob), typed(rz, ob)
+            rx0, ry, rz = _min_image(xb + x - centres[p, 0], y - centres[p, 1],
+                                     z - centres[p, 2], period, iperiod)
+            rx0, ry, rz = typed(rx0, ob), typed(ry, ob), typed(rz, ob)
             zero = typed(0.0, ob)
             sx = sy = sz = qy = qz = zero
-            rx0 = typed(xb + x - cx, ob)
             for i in range(x, end):
-                rx = _lever_x(rx0, i - x, px, ipx)
+                rx = _lever_x(rx0, i - x)
                 br = ob[uint64(R_B1 * S + i)] * ob[uint64(R_RHO * S + i)]
                 fx = br * (ob[uint64(R_UX * S + i)] - ob[uint64(R_V1 * S + i)])
                 fy = br * (ob[uint64(R_UY * S + i)] - ob[uint64((R_V1 + 1) * S + i)])

@@ -12,12 +12,13 @@ from lbm.units import UnitConverter
 
 UNITS = UnitConverter.from_tau(dx=0.123e-6, nu=1.12e-6, rho=1000.0, tau=0.8)
 DX = UNITS.dx
-# 1100 cells along x: more than one row block (lbm.kernels.rows.S) per row
-SHAPE = (1100, 5, 4)
+# 1100 cells along x: more than one row block (lbm.kernels.rows.S) per row; 7 along y, so
+# that the spheres of _periodic (radius up to 2.4) do not reach their own periodic image
+SHAPE = (1100, 7, 4)
 #: largest |difference| allowed between the schemes, relative to the largest value compared
 #: (populations, forces, pore pressures, mass; momentum: relative to sum |rho u|): a few
 #: roundings of the storage type (the two schemes compile the same cell code into different
-#: loops). Measured: at most 3.1e-15 (fp64) and 1.4e-7 (fp32)
+#: loops). Measured: at most 3.1e-15 (fp64) and 2.0e-7 (fp32)
 ROUNDING = {"fp64": 1e-13, "fp32": 1e-5}
 
 

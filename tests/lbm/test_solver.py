@@ -82,6 +82,20 @@ def test_invalid_configuration_is_rejected_with_the_fix():
         PlatenState(position=np.zeros(3), velocity=np.zeros(4))
 
 
+def test_a_sphere_that_reaches_its_own_periodic_image_is_refused():
+    """Periodic x and y: the radius plus half a cell diagonal must stay below half the box
+    (lbm.solids.check_periodic_reach); z is not checked, nor an axis with platens."""
+    at_rest = (np.full((1, 3), 5 * DX), np.zeros((1, 3)), np.zeros((1, 3)))
+    s = FluidSolver((10, 24, 6), UNITS, walls=False)
+    with pytest.raises(ValueError, match=r"own periodic image along x \(10 cells\).*platens"):
+        s.set_particles(*at_rest, np.array([4.2 * DX]))         # 4.2 + 0.87 > 5
+    s.set_particles(*at_rest, np.array([4.1 * DX]))             # 4.97 < 5 (and z: 6 cells)
+    s = FluidSolver((24, 10, 6), UNITS, walls=False)
+    with pytest.raises(ValueError, match="along y"):
+        s.set_particles(*at_rest, np.array([4.2 * DX]))
+    FluidSolver((10, 10, 6), UNITS, walls="xy").set_particles(*at_rest, np.array([4.5 * DX]))
+
+
 def test_fully_periodic_solver_conserves_total_mass_with_moving_sphere():
     s = FluidSolver((12, 12, 12), UNITS, walls=False)
     m0 = s.fluid_mass_lu()
