@@ -191,7 +191,7 @@ def row_order(centres):
     one row sit together in memory, in any order they were given: on the benchmark's FCC bed
     at 208^3 on 2 threads the in-place PSM step took 10.1 ns per cell sorted against 13.4 in
     the bed's own x-major order and 15.1 shuffled (fp64; ``docs/lbm-performance.md``,
-    session 14).
+    "2026-12-18, second session").
 
     ``centres`` (N, 3) in cell-index coordinates (columns x, y, z).
     """
