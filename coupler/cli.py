@@ -69,7 +69,15 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         print("demlbm validate: --solid-fraction/--cells-per-diameter apply to 'drag' only",
               file=sys.stderr)
         return 2
-    results = [cases[name](reduced=args.reduced, **options) for name in names]
+    try:
+        results = [cases[name](reduced=args.reduced, **options) for name in names]
+    except ValueError as err:
+        if not options:
+            raise
+        # the drag case refuses the values it was given (the solver too: a sphere that
+        # reaches its own periodic image at a coarse --cells-per-diameter)
+        print(f"demlbm validate drag: {err}", file=sys.stderr)
+        return 2
     if args.json:
         payload = results[0].to_dict() if len(results) == 1 else {
             "case": "all",

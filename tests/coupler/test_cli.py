@@ -11,6 +11,15 @@ def test_unknown_validation_case_names_the_known_ones(capsys):
     assert "unknown case 'no-such-case'" in err and "restitution" in err and "drag" in err
 
 
+@pytest.mark.parametrize("options, message", [
+    (["--solid-fraction", "0.3"], "solid_fraction must be one of"),
+    (["--solid-fraction", "0.216", "--cells-per-diameter", "4"], "own periodic image along x"),
+])
+def test_drag_options_it_cannot_run_end_with_the_reason(options, message, capsys):
+    assert main(["validate", "drag", *options]) == 2
+    assert message in capsys.readouterr().err
+
+
 def test_bad_config_key_is_reported_with_its_section(tmp_path, capsys):
     cfg = tmp_path / "bad.toml"
     cfg.write_text("[specimen]\nmin_diameter = -1e-6\n")
