@@ -6,7 +6,8 @@ R at distance d from the cell centre:
 * ``d <= R - sqrt(3)/2``: the cube is inside, ``eps = 1``;
 * ``d >= R + sqrt(3)/2``: outside, ``eps = 0``;
 * otherwise (cells cut by the surface, ~ 4 pi R^2 of them, so the cost grows with
-  N (d/dx)^2): the exact volume of the cube below the tangent plane of the sphere nearest
+  N (d/dx)^2; the mapping evaluates this formula only on the cells that are not surely
+  inside): the exact volume of the cube below the tangent plane of the sphere nearest
   the cell centre, shifted by the mean sag of the sphere over the cell,
   ``s = R - d - 1/(12 d)`` (the surface ``|x - c| = R`` expanded to second order about the
   cell centre, averaged over the cube: ``<|delta_perp|^2> = 1/6``). The cube-plane volume
@@ -82,21 +83,47 @@ def _insert(eps, ids, z, y, x, e, p):
     return False
 
 
-# Cells per call of _chunk_fractions: a constant trip count, fully vectorised. Sphere rows are
-# ~7 cells long at the paper's 6-12 cells per diameter: 8 (one AVX-512 or two AVX2 fp64
-# vectors) wastes less than 16 did (825x825x16 lattice, 10,000 spheres: 76 ms against 107 ms
-# with the helpers inlined).
-_CHUNK = 8
+# Cells per call of _chunk_fractions: a constant trip count, fully vectorised (one AVX2 or
+# AVX-512 ymm vector of fp64). The cells that need the formula are the ends of a sphere's rows,
+# 1-3 cells each at the paper's 6-12 cells per diameter, and the short rows near its poles:
+# 4 wastes fewer lanes than 8 (825x825x16 lattice, 10,000 spheres, one thread, in one process:
+# the interior left out with chunks of 4, 95.7-95.8 ms, of 8, 96.5-96.6; whole rows in chunks
+# of 8, 102.7-103.2; of 16, slower still).
+_CHUNK = 4
+
+
+@njit(inline="always", fastmath=FASTMATH, error_model="numpy")
+def _inside_span(cx, xlo, m, dyz2, r):
+    """``(nl, nin)``: cells ``nl .. nl + nin - 1`` of the row ``xlo .. xlo + m - 1`` are
+    surely inside the sphere (``d <= r - sqrt(3)/2``, where the fraction is exactly 1); the
+    span is shrunk by a relative 1e-12 so that no cell on its edge is taken in by rounding."""
+    inner = r - _HALF_DIAG
+    rin2 = inner * inner - dyz2
+    if inner <= 0.0 or rin2 <= 0.0:
+        return m, 0
+    rin = math.sqrt(rin2) * (1.0 - 1e-12) - 1e-9
+    ilo = int(math.ceil(cx - rin))
+    ihi = int(math.floor(cx + rin))
+    if ihi < ilo:
+        return m, 0
+    return ilo - xlo, ihi - ilo + 1
 
 
 @njit(inline="always", fastmath=FASTMATH, error_model="numpy")
 def _row_fractions(dy, dz, r, cx, xlo, m, out):
-    """``out[i] = cell_fraction(xlo + i - cx, dy, dz, r)`` for ``i < m`` (and up to the next
-    multiple of ``_CHUNK``): the same formula, written branch-free (selects instead of ``if``,
-    no ``min``/``max`` calls) in chunks of constant length so that it vectorises.
+    """``out[i] = cell_fraction(xlo + i - cx, dy, dz, r)`` for ``i < m`` (``out`` needs
+    ``_CHUNK - 1`` cells to spare): the cells surely inside (:func:`_inside_span`) are set to
+    1; the others, at the two ends, take the same formula as :func:`cell_fraction`, written
+    branch-free (selects instead of ``if``, no ``min``/``max`` calls) in chunks of constant
+    length so that it vectorises.
     """
-    for c0 in range(0, m, _CHUNK):
+    nl, nin = _inside_span(cx, xlo, m, dy * dy + dz * dz, r)
+    for c0 in range(0, nl, _CHUNK):
         _chunk_fractions(dy, dz, r, cx, xlo + c0, out[c0:c0 + _CHUNK])
+    for c0 in range(nl + nin, m, _CHUNK):
+        _chunk_fractions(dy, dz, r, cx, xlo + c0, out[c0:c0 + _CHUNK])
+    for i in range(nl, nl + nin):  # after the ends: the left end's last chunk may reach here
+        out[i] = 1.0
 
 
 @njit(inline="always", fastmath=FASTMATH, error_model="numpy")
@@ -237,7 +264,7 @@ def map_spheres(centres, radii, periodic, eps, ids):
     for z in prange(nz):
         fresh = np.ones(ny, np.bool_)  # rows not cleared yet (see _clear_row)
         two = np.zeros(ny, np.bool_)  # rows with a second slot: only they may need renormalising
-        frac = np.empty((2 * int(rmax + _HALF_DIAG) + 3 + _CHUNK) // _CHUNK * _CHUNK)
+        frac = np.empty(2 * int(rmax + _HALF_DIAG) + 3 + _CHUNK)
         for k in range(n):
             p = order[k]
             r = radii[p]

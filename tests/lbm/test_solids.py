@@ -36,6 +36,28 @@ def test_cells_fully_inside_or_outside_are_exactly_one_or_zero():
     assert cell_fraction(4.0, 0.0, 0.0, 3.0) == 0.0
 
 
+@pytest.mark.parametrize("radius", [0.6, 1.3, 3.0, 5.7])
+def test_mapping_gives_each_cell_the_fraction_of_cell_fraction(radius):
+    # map_spheres skips the formula on the cells surely inside and evaluates it branch-free
+    # in chunks; every cell must still get cell_fraction's value (float32 storage: 1e-6),
+    # the cells inside exactly 1, including centres on cell centres and faces
+    rng = np.random.default_rng(5)
+    for centre in [rng.random(3) * 2 + 11, np.array([12.0, 12.0, 12.0]), np.array([12.5, 11.0, 12.5])]:
+        eps, ids = _map([centre], [radius])
+        reach = int(radius + 2)
+        lo = np.floor(centre).astype(int) - reach
+        expected = np.zeros_like(eps[0])
+        for z in range(lo[2], lo[2] + 2 * reach + 2):
+            for y in range(lo[1], lo[1] + 2 * reach + 2):
+                for x in range(lo[0], lo[0] + 2 * reach + 2):
+                    expected[z, y, x] = cell_fraction(x - centre[0], y - centre[1],
+                                                      z - centre[2], radius)
+        assert np.abs(eps[0] - expected).max() < 1e-6
+        assert np.array_equal(eps[0] == 1.0, expected == 1.0)
+        assert np.array_equal(ids[0] == 0, expected > 0)
+        assert not eps[1].any()
+
+
 @pytest.mark.parametrize("radius", [3.0, 6.0])
 def test_mapped_volume_within_1_percent_of_sphere_at_6_and_12_cells_per_diameter(radius):
     # requirement: 1% at 6 cells per diameter; measured max ~0.1% (R=3) over 10 offsets
