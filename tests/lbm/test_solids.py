@@ -42,7 +42,8 @@ def test_mapping_gives_each_cell_the_fraction_of_cell_fraction(radius):
     # in chunks; every cell must still get cell_fraction's value (float32 storage: 1e-6),
     # the cells inside exactly 1, including centres on cell centres and faces
     rng = np.random.default_rng(5)
-    for centre in [rng.random(3) * 2 + 11, np.array([12.0, 12.0, 12.0]), np.array([12.5, 11.0, 12.5])]:
+    centres = [rng.random(3) * 2 + 11, np.array([12.0, 12.0, 12.0]), np.array([12.5, 11.0, 12.5])]
+    for centre in centres:
         eps, ids = _map([centre], [radius])
         reach = int(radius + 2)
         lo = np.floor(centre).astype(int) - reach
