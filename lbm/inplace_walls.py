@@ -18,8 +18,14 @@ import numpy as np
 from numba import njit, prange
 
 from lbm.kernels import FASTMATH
+from lbm.kernels.intrinsics import prefetch
 from lbm.lattice import OPP, E, Q
-from lbm.walls import bounce_back_link, collide_gathered_row, pore_pressure_books
+from lbm.walls import (
+    bounce_back_link,
+    collide_gathered_row,
+    perimeter_cells,
+    pore_pressure_books,
+)
 
 
 @njit(cache=True)
@@ -39,32 +45,32 @@ def _own_slot(q, z, y, x, nz, ny, nx, stride, streamed):
     return OPP[q] * stride + _index(z, y, x, nz, ny, nx)
 
 
-@njit(cache=True)
-def _perimeter(y, rect, xwall, window):
-    """``x0, x1, x2, x3``: the perimeter cells of row ``y`` inside ``window`` (``x0, x1, y0,
-    y1``, as in :func:`lbm.walls.wall_step`) are ``x0 <= x < x1`` and ``x2 <= x < x3`` (a row
-    next to a y platen is perimeter all along)."""
-    i0, i1, j0, j1 = rect[0], rect[1], rect[2], rect[3]
-    if y == j0 or y == j1:
-        a, b, c, d = i0, i1 + 1, i1 + 1, i1 + 1
-    elif xwall:
-        a, b, c, d = i0, i0 + 1, i1, i1 + 1
-    else:
-        a, b, c, d = i0, i0, i0, i0
-    lo, hi = window[0], window[1]
-    return (max(a, lo), max(min(b, hi), max(a, lo)), max(c, lo), max(min(d, hi), max(c, lo)))
+#: cells of the perimeter list ahead of the one being gathered whose lines are prefetched.
+#: The cells next to an x platen lie a row apart (15 direction arrays, two lines each), so the
+#: hardware prefetchers miss them: on the paper's 923x832x13 lattice after a bulk step, the
+#: perimeter pass took 29.9 ms without, 17.5-18.8 ms with 2, 4 or 8 cells ahead.
+PREFETCH_AHEAD = 8
 
 
-@njit(cache=True)
-def _rows(rect, window):
-    """Range of the rows of ``rect`` inside ``window``."""
-    return max(rect[2], window[2]), min(rect[3] + 1, window[3])
+@njit(inline="always")
+def _prefetch_cell(buf, stride, nz, ny, nx, z, y, x):
+    """Prefetch every slot cell ``(z, y, x)`` reads or writes in a step (either layout): each
+    direction ``q`` at the cell and at the cell ``+ e_q``."""
+    for q in range(Q):
+        prefetch(buf, q * stride + _index(z, y, x, nz, ny, nx))
+        prefetch(buf, q * stride + _index(z + E[q, 2], y + E[q, 1], x + E[q, 0], nz, ny, nx))
 
 
-@njit(cache=True)
-def _row_densities(buf, stride, nz, ny, nx, streamed, z, y, lo, hi, rho):
-    """``rho[z, y, x]`` for ``lo <= x < hi``: density of the cell's own populations."""
-    for x in range(lo, hi):
+@njit(cache=True, _nrt=False)
+def _plane_densities(buf, stride, nz, ny, nx, streamed, z, cells, rho):
+    """``rho[z, y, x]``: density of the own populations of each cell ``(y, x)`` of ``cells``
+    in plane ``z``."""
+    n = len(cells)
+    for k in range(n):
+        if k + PREFETCH_AHEAD < n:
+            _prefetch_cell(buf, stride, nz, ny, nx, z, cells[k + PREFETCH_AHEAD, 0],
+                           cells[k + PREFETCH_AHEAD, 1])
+        y, x = cells[k, 0], cells[k, 1]
         d = 1.0
         for q in range(Q):
             d += buf[_own_slot(q, z, y, x, nz, ny, nx, stride, streamed)]
@@ -75,23 +81,32 @@ def _row_densities(buf, stride, nz, ny, nx, streamed, z, y, lo, hi, rho):
 def perimeter_densities(buf, stride, nz, ny, nx, streamed, rect, xwall, window, rho):
     """``rho[z, y, x]`` = density of every perimeter cell of ``rect`` in ``window`` (before a
     step)."""
-    y0, y1 = _rows(rect, window)
+    cells = perimeter_cells(rect, xwall, window)
     for c in prange(nz):
-        z = np.int64(c)   # numba may type a prange index unsigned; z - 1 must stay an integer
-        for y in range(y0, y1):
-            x0, x1, x2, x3 = _perimeter(y, rect, xwall, window)
-            _row_densities(buf, stride, nz, ny, nx, streamed, z, y, x0, x1, rho)
-            _row_densities(buf, stride, nz, ny, nx, streamed, z, y, x2, x3, rho)
+        # numba may type a prange index unsigned; z - 1 must stay an integer
+        _plane_densities(buf, stride, nz, ny, nx, streamed, np.int64(c), cells, rho)
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def _update_cells(buf, stride, nz, ny, nx, odd, rho, z, y, x0, x1, rect, xwall, vw, tau,
-                  omega_m, eps, ids, centres, vels, omegas, period, pulled, mom, sol, out, acc,
-                  chunk, wacc):
-    """Perimeter cells ``x0 <= x < x1`` of row ``(z, y)``: gather with bounce-back, collide
-    (BGK/TRT or PSM, forces into ``acc[chunk]``), store for the next step."""
+@njit(cache=True, fastmath=FASTMATH, _nrt=False)
+def _update_plane(buf, stride, nz, ny, nx, odd, rho, z, cells, rect, xwall, vw, tau, omega_m,
+                  eps, ids, centres, vels, omegas, period, pulled, mom, sol, out, acc, chunk,
+                  wacc):
+    """The perimeter cells ``cells`` of plane ``z``: gather with bounce-back, collide
+    (:func:`lbm.walls.collide_gathered_row`, forces into ``acc[chunk]``), store for the next
+    step. Each cell stores only into slots it read itself, so gathering the whole plane first
+    is race-free. Compiled without reference counting, as :func:`lbm.walls.wall_step`'s
+    plane function (see there)."""
     streamed = not odd
-    for x in range(x0, x1):
+    n = len(cells)
+    for k in range(n):
+        if k + PREFETCH_AHEAD < n:
+            ya, xa = cells[k + PREFETCH_AHEAD, 0], cells[k + PREFETCH_AHEAD, 1]
+            _prefetch_cell(buf, stride, nz, ny, nx, z, ya, xa)
+            for s in range(2):   # the particle slots of the cell, read by solid_row
+                e = ((s * eps.shape[1] + z) * eps.shape[2] + ya) * eps.shape[3] + xa
+                prefetch(eps, e)
+                prefetch(ids, e)
+        y, x = cells[k, 0], cells[k, 1]
         for q in range(Q):
             # the incoming q: C_q of the neighbour x - e_q ...
             if odd:
@@ -101,14 +116,15 @@ def _update_cells(buf, stride, nz, ny, nx, odd, rho, z, y, x0, x1, rect, xwall, 
                 src = q * stride + _index(z, y, x, nz, ny, nx)
             # ... or, through a wall, the cell's own outgoing -q
             own = _own_slot(OPP[q], z, y, x, nz, ny, nx, stride, streamed)
-            pulled[q, x] = bounce_back_link(q, buf[src], buf[own], rho[z, y, x], y, x, rect,
+            pulled[q, k] = bounce_back_link(q, buf[src], buf[own], rho[z, y, x], y, x, rect,
                                             xwall, vw, wacc)
         pore_pressure_books(eps, z, y, x, rect, xwall, rho[z, y, x], wacc)
-    collide_gathered_row(pulled, z, y, x0, x1, tau, omega_m, eps, ids, centres, vels, omegas,
-                         period, mom, sol, acc, chunk, out, 0, 0)
-    for x in range(x0, x1):
+    collide_gathered_row(pulled, z, cells, n, tau, omega_m, eps, ids, centres, vels, omegas,
+                         period, mom, sol, acc, chunk, out)
+    for k in range(n):
+        y, x = cells[k, 0], cells[k, 1]
         for q in range(Q):   # stored where the next step reads it: the layout flips
-            buf[_own_slot(q, z, y, x, nz, ny, nx, stride, odd)] = out[q, 0, 0, x]
+            buf[_own_slot(q, z, y, x, nz, ny, nx, stride, odd)] = out[q, k]
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
@@ -118,22 +134,16 @@ def inplace_wall_step(buf, stride, nz, ny, nx, odd, rho, rect, xwall, vw, tau, o
     or even in-place step (after :func:`lbm.kernels.inplace.inplace_step` on the interior,
     with the same ``acc`` chunks). ``rho`` from :func:`perimeter_densities` before the step;
     ``wacc`` (nz, 4, 6) out, and the other parameters, as in :func:`lbm.walls.wall_step`."""
-    y0, y1 = _rows(rect, window)
+    cells = perimeter_cells(rect, xwall, window)
+    n = len(cells)
     wacc[:] = 0.0
     nchunk = acc.shape[0]
     for c in prange(nchunk):
-        pulled = np.empty((Q, nx))
-        mom = np.empty((5, nx))
-        sol = np.empty((9, nx))
-        out = np.empty((Q, 1, 1, nx), buf.dtype)
+        pulled = np.empty((Q, n))
+        mom = np.empty((5, n))
+        sol = np.empty((9, n))
+        out = np.empty((Q, n), buf.dtype)
         for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
-            for y in range(y0, y1):
-                x0, x1, x2, x3 = _perimeter(y, rect, xwall, window)
-                if x0 < x1:
-                    _update_cells(buf, stride, nz, ny, nx, odd, rho, z, y, x0, x1, rect, xwall,
-                                  vw, tau, omega_m, eps, ids, centres, vels, omegas, period,
-                                  pulled, mom, sol, out, acc, c, wacc[z])
-                if x2 < x3:
-                    _update_cells(buf, stride, nz, ny, nx, odd, rho, z, y, x2, x3, rect, xwall,
-                                  vw, tau, omega_m, eps, ids, centres, vels, omegas, period,
-                                  pulled, mom, sol, out, acc, c, wacc[z])
+            _update_plane(buf, stride, nz, ny, nx, odd, rho, z, cells, rect, xwall, vw, tau,
+                          omega_m, eps, ids, centres, vels, omegas, period, pulled, mom, sol,
+                          out, acc, c, wacc[z])

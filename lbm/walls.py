@@ -42,7 +42,7 @@ import numpy as np
 from numba import njit, prange
 
 from lbm.kernels import FASTMATH
-from lbm.kernels.rows import collide_bgk_row, collide_psm_row, moments_row, solid_row
+from lbm.kernels.rows import collide_psm_row, moments_row, solid_row
 from lbm.lattice import OPP, E, Q, W
 
 
@@ -85,9 +85,36 @@ def strip_offsets(platens_lu, rect):
     return np.array([xmin - (i0 - 0.5), (i1 + 0.5) - xmax, ymin - (j0 - 0.5), (j1 + 0.5) - ymax])
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def _gather_cell_walls(f, z, y, x, rect, xwall, vw, eps, buf, wacc):
-    """Pull one fluid cell next to platens into ``buf[:, x]`` with moving bounce-back.
+@njit(cache=True)
+def perimeter_cells(rect, xwall, window):
+    """``(n, 2)`` int64 ``(y, x)`` of the perimeter cells of the fluid rectangle ``rect``
+    inside ``window`` (as in :func:`wall_step`), row by row, x ascending: the rows next to a
+    y platen all along, in the other rows the cells next to the x platens (if ``xwall``).
+    The same for every z plane."""
+    i0, i1, j0, j1 = rect[0], rect[1], rect[2], rect[3]
+    xlo, xhi = max(i0, window[0]), min(i1 + 1, window[1])
+    ylo, yhi = max(j0, window[2]), min(j1 + 1, window[3])
+    left, right = window[0] <= i0 < window[1], window[0] <= i1 < window[1]
+    cells = np.empty((2 * max(xhi - xlo, 0) + 2 * max(yhi - ylo, 0), 2), np.int64)
+    n = 0
+    for y in range(ylo, yhi):
+        if y == j0 or y == j1:
+            for x in range(xlo, xhi):
+                cells[n, 0], cells[n, 1] = y, x
+                n += 1
+        elif xwall:
+            if left:
+                cells[n, 0], cells[n, 1] = y, i0
+                n += 1
+            if right:
+                cells[n, 0], cells[n, 1] = y, i1
+                n += 1
+    return cells[:n]
+
+
+@njit(cache=True, fastmath=FASTMATH, _nrt=False)
+def _gather_cell_walls(f, z, y, x, k, rect, xwall, vw, eps, buf, wacc):
+    """Pull one fluid cell next to platens into ``buf[:, k]`` with moving bounce-back.
 
     ``vw`` (4, 3) are the platen velocities (lattice units; normal and sliding parts);
     ``xwall`` says whether x is bounded by platens (else periodic). ``wacc[w]`` (6,)
@@ -107,7 +134,7 @@ def _gather_cell_walls(f, z, y, x, rect, xwall, vw, eps, buf, wacc):
         zs = nz - 1 if zs < 0 else (0 if zs == nz else zs)
         # a wall link's source (inside the platen) is never read: any valid index will do
         pulled = f[q, zs, y - E[q, 1], xs]
-        buf[q, x] = bounce_back_link(q, pulled, f[OPP[q], z, y, x], rho_w, y, x, rect, xwall,
+        buf[q, k] = bounce_back_link(q, pulled, f[OPP[q], z, y, x], rho_w, y, x, rect, xwall,
                                      vw, wacc)
     pore_pressure_books(eps, z, y, x, rect, xwall, rho_w, wacc)
 
@@ -176,27 +203,38 @@ def pore_pressure_books(eps, z, y, x, rect, xwall, rho_w, wacc):
         wacc[3, 5] += wet
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def _update_range(f, g, z, y, x0, x1, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels,
-                  omegas, period, buf, mom, sol, acc, chunk, wacc):
-    for x in range(x0, x1):
-        _gather_cell_walls(f, z, y, x, rect, xwall, vw, eps, buf, wacc)
-    collide_gathered_row(buf, z, y, x0, x1, tau, omega_m, eps, ids, centres, vels, omegas,
-                         period, mom, sol, acc, chunk, g, z, y)
+@njit(cache=True, fastmath=FASTMATH, _nrt=False)
+def collide_gathered_row(buf, z, cells, n, tau, omega_m, eps, ids, centres, vels, omegas,
+                         period, mom, sol, acc, chunk, out):
+    """Collide the gathered incoming populations ``buf[:, :n]`` of the perimeter cells
+    ``cells[:n]`` (``y, x``) of plane ``z`` into ``out[:, :n]``, with the forces of the
+    particles that cover them into ``acc[chunk]``.
+
+    One call per plane, so that the row functions' loops run over all its perimeter cells,
+    not over the one or two cells of a row next to the x platens. Every cell takes the PSM
+    collision, which is BGK up to rounding where no particle covers it: a cell's arithmetic
+    must not depend on the other cells of its list, which differ between a serial lattice and
+    its blocks on MPI ranks (``tests/lbm/mpi_walls_check.py``: bit-identical along y)."""
+    moments_row(buf, 0, n, mom)
+    solid_row(eps, ids, z, cells, n, mom, tau, centres, vels, omegas, period, sol, acc, chunk)
+    collide_psm_row(buf, 0, n, mom, sol, 1.0 / tau, omega_m, out)
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def collide_gathered_row(buf, z, y, x0, x1, tau, omega_m, eps, ids, centres, vels, omegas,
-                         period, mom, sol, acc, chunk, out, oz, oy):
-    """Collide the gathered incoming populations ``buf[:, x0:x1]`` of the perimeter cells
-    ``(z, y, x0:x1)`` (PSM where a particle covers them, with their forces into
-    ``acc[chunk]``, else BGK) into ``out[:, oz, oy, x0:x1]``."""
-    moments_row(buf, x0, x1, mom)
-    if solid_row(eps, ids, z, y, x0, x1, mom, tau, centres, vels, omegas, period, sol, acc,
-                 chunk, x0, x1):
-        collide_psm_row(buf, x0, x1, mom, sol, 1.0 / tau, omega_m, out, oz, oy)
-    else:
-        collide_bgk_row(buf, x0, x1, mom, 1.0 / tau, omega_m, out, oz, oy)
+@njit(cache=True, fastmath=FASTMATH, _nrt=False)
+def _update_plane(f, g, z, cells, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels, omegas,
+                  period, buf, mom, sol, out, acc, chunk, wacc):
+    """The perimeter cells ``cells`` of plane ``z``: gather from ``f`` with bounce-back,
+    collide, write to ``g``. Compiled without reference counting: its atomic increments,
+    at every call of a helper that takes arrays, each waited for the loads before it, which
+    made the scattered loads of the cells next to the x platens one at a time."""
+    n = len(cells)
+    for k in range(n):
+        _gather_cell_walls(f, z, cells[k, 0], cells[k, 1], k, rect, xwall, vw, eps, buf, wacc)
+    collide_gathered_row(buf, z, cells, n, tau, omega_m, eps, ids, centres, vels, omegas,
+                         period, mom, sol, acc, chunk, out)
+    for k in range(n):
+        for q in range(Q):
+            g[q, z, cells[k, 0], cells[k, 1]] = out[q, k]
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
@@ -227,34 +265,19 @@ def wall_step(f, g, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels, omeg
         updated (the whole array on one process, the owned cells of a block otherwise).
     Other parameters as in :func:`lbm.kernels.psm.psm_step`.
     """
-    nx = f.shape[3]
     nz = f.shape[1]
-    i0, i1, j0, j1 = rect[0], rect[1], rect[2], rect[3]
-    x0, x1 = max(i0, window[0]), min(i1 + 1, window[1])
-    left, right = window[0] <= i0 < window[1], window[0] <= i1 < window[1]
+    cells = perimeter_cells(rect, xwall, window)
+    n = len(cells)
     wacc[:] = 0.0
     nchunk = acc.shape[0]
     for c in prange(nchunk):
-        buf = np.empty((Q, nx))
-        mom = np.empty((5, nx))
-        sol = np.empty((9, nx))
+        buf = np.empty((Q, n))
+        mom = np.empty((5, n))
+        sol = np.empty((9, n))
+        out = np.empty((Q, n), g.dtype)
         for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
-            wz = wacc[z]
-            for y in range(max(j0, window[2]), min(j1 + 1, window[3])):
-                if y == j0 or y == j1:
-                    if x0 < x1:
-                        _update_range(f, g, z, y, x0, x1, rect, xwall, vw, tau, omega_m, eps,
-                                      ids, centres, vels, omegas, period, buf, mom, sol, acc, c,
-                                      wz)
-                elif xwall:
-                    if left:
-                        _update_range(f, g, z, y, i0, i0 + 1, rect, xwall, vw, tau, omega_m,
-                                      eps, ids, centres, vels, omegas, period, buf, mom, sol,
-                                      acc, c, wz)
-                    if right:
-                        _update_range(f, g, z, y, i1, i1 + 1, rect, xwall, vw, tau, omega_m,
-                                      eps, ids, centres, vels, omegas, period, buf, mom, sol,
-                                      acc, c, wz)
+            _update_plane(f, g, z, cells, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels,
+                          omegas, period, buf, mom, sol, out, acc, c, wacc[z])
 
 
 @njit(cache=True)

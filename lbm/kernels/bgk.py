@@ -29,7 +29,7 @@ def bgk_step(f, g, omega, omega_m, stats):
     omega : float
         ``1 / tau``.
     omega_m : float
-        Odd-moment rate; ``omega`` for BGK, see :func:`lbm.kernels.rows.collide_bgk_row`.
+        Odd-moment rate; ``omega`` for BGK, see :func:`lbm.kernels.rows.collide_psm_row`.
     stats : (nz, 3) float64, out
         Per z plane: min density, max ``u.u``, and a NaN-propagating sum.
 

@@ -2,6 +2,8 @@
 
 * :func:`stream_line`, :func:`fence`: non-temporal stores of whole 64-byte lines
   (see :mod:`lbm.kernels.stores`);
+* :func:`prefetch`: a software prefetch, for the scattered loads of the platens' perimeter
+  pass (:mod:`lbm.inplace_walls`);
 * :func:`typed`: a constant in the floating type of an array or scalar, so that the same cell
   code computes in float32 for fp32 storage and in float64 for fp64 (a Python float literal
   would promote every float32 expression to float64);
@@ -67,6 +69,29 @@ def fence(typingctx):
             builder.call(fn, [])
         else:
             builder.fence("seq_cst")
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def prefetch(typingctx, arr, i):
+    """Hint that ``arr.flat[i]`` will be read soon: ``llvm.prefetch`` (a read, kept in every
+    cache level). ``arr`` a C-contiguous array, ``i`` a flat index; no bounds check, which a
+    prefetch does not need (it never faults)."""
+    if not (isinstance(arr, types.Array) and arr.layout == "C"
+            and isinstance(i, types.Integer)):
+        return None
+    sig = types.void(arr, i)
+
+    def codegen(context, builder, signature, args):
+        data = context.make_array(signature.args[0])(context, builder, args[0]).data
+        i8p = ir.IntType(8).as_pointer()
+        i32 = ir.IntType(32)
+        fn = builder.module.declare_intrinsic(
+            "llvm.prefetch", [i8p], ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]))
+        address = builder.bitcast(builder.gep(data, [args[1]]), i8p)
+        builder.call(fn, [address, i32(0), i32(3), i32(1)])
         return context.get_dummy_value()
 
     return sig, codegen

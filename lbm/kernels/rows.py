@@ -9,9 +9,11 @@ A *row* is one line of cells ``(z, y, x0:x1)``. Two sets of building blocks live
   :data:`S` (rows: populations, moments, PSM solid data; see ``R_*``), which one copy loop per
   direction then writes to ``g`` (with non-temporal line stores on large grids,
   :mod:`lbm.kernels.stores`).
-* The **general row functions** used by the platen pass (:mod:`lbm.walls`), on per-row scratch
-  arrays: ``buf`` (Q, nx) pulled shifted populations, ``mom`` (5, nx) ``drho, ux, uy, uz,
-  rho`` (Eqs. 11-12), ``sol`` (9, nx) PSM weights and solid velocities (:func:`solid_row`).
+* The **general row functions** used by the platen pass (:mod:`lbm.walls`) on a list of ``n``
+  cells of one z plane (the perimeter cells of the fluid rectangle), on scratch arrays indexed
+  by the cell's place ``k`` in the list: ``buf`` (Q, n) pulled shifted populations, ``mom``
+  (5, n) ``drho, ux, uy, uz, rho`` (Eqs. 11-12), ``sol`` (9, n) PSM weights and solid
+  velocities (:func:`solid_row`), ``out`` (Q, n) the collided populations.
 
 Both compute the same collisions; tests/lbm/test_collision.py checks the fast path against a
 numpy transcription of the equations.
@@ -36,7 +38,7 @@ PAIRS = np.array([q for q in range(1, Q) if q < OPP[q]], dtype=np.int64)
 EF = E.astype(np.float64)
 
 
-@njit(cache=True, fastmath=FASTMATH, error_model="numpy")
+@njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
 def moments_row(buf, x0, x1, mom):
     """Density and velocity (Eqs. 11-12) of cells ``x0:x1`` from shifted populations."""
     drho, ux, uy, uz, rho = mom[0], mom[1], mom[2], mom[3], mom[4]
@@ -63,49 +65,10 @@ def moments_row(buf, x0, x1, mom):
         uz[x] *= inv
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def collide_bgk_row(buf, x0, x1, mom, omega, omega_m, out, z, y):
-    """BGK collision (Eq. 13) of cells ``x0:x1``; writes ``out[q, z, y, x]`` (shifted).
-
-    With ``omega_m != omega`` this is the two-relaxation-time (TRT) variant: the even
-    part of each pair relaxes with ``omega = 1/tau`` (viscosity), the odd part with
-    ``omega_m``; ``omega_m == omega`` is exactly BGK.
-    """
-    drho, ux, uy, uz, rho = mom[0], mom[1], mom[2], mom[3], mom[4]
-    o0 = out[0, z, y]
-    b0 = buf[0]
-    w0 = W[0]
-    for x in range(x0, x1):
-        usq = ux[x] * ux[x] + uy[x] * uy[x] + uz[x] * uz[x]
-        feq = w0 * (drho[x] - 1.5 * rho[x] * usq)
-        o0[x] = b0[x] + omega * (feq - b0[x])
-    for p in range(PAIRS.shape[0]):
-        q = PAIRS[p]
-        o = OPP[q]
-        wq = W[q]
-        ex, ey, ez = EF[q, 0], EF[q, 1], EF[q, 2]
-        bq = buf[q]
-        bo = buf[o]
-        oq = out[q, z, y]
-        oo = out[o, z, y]
-        for x in range(x0, x1):
-            r = rho[x]
-            eu = ex * ux[x] + ey * uy[x] + ez * uz[x]
-            usq = ux[x] * ux[x] + uy[x] * uy[x] + uz[x] * uz[x]
-            even = wq * (drho[x] + r * (4.5 * eu * eu - 1.5 * usq))
-            odd = wq * 3.0 * r * eu
-            fq = bq[x]
-            fo = bo[x]
-            dp = omega * (even - 0.5 * (fq + fo))
-            dm = omega_m * (odd - 0.5 * (fq - fo))
-            oq[x] = fq + dp + dm
-            oo[x] = fo + dp - dm
-
-
-@njit(cache=True, fastmath=FASTMATH)
-def solid_row(eps, ids, z, y, x0, x1, mom, tau, centres, vels, omegas, period, sol, acc, tid,
-              fx0, fx1):
-    """Prepare the partially saturated cells data of a row; accumulate Eqs. (23)-(24).
+@njit(cache=True, fastmath=FASTMATH, _nrt=False)
+def solid_row(eps, ids, z, cells, n, mom, tau, centres, vels, omegas, period, sol, acc, tid):
+    """Prepare the partially saturated cells data of the cells ``cells[:n]`` (``y, x``) of
+    plane ``z``; accumulate Eqs. (23)-(24).
 
     Parameters
     ----------
@@ -113,7 +76,7 @@ def solid_row(eps, ids, z, y, x0, x1, mom, tau, centres, vels, omegas, period, s
         Covering fraction of the (up to) two particles of each cell; ``eps[0]+eps[1] <= 1``.
     ids : (2, nz, ny, nx) int32
         Particle index of each slot (ignored where ``eps == 0``).
-    mom : (5, nx) moments of the row (pre-collision).
+    mom : (5, n) moments of the cells (pre-collision).
     tau : float
         Relaxation time.
     centres, vels, omegas : (N, 3) float64
@@ -121,7 +84,7 @@ def solid_row(eps, ids, z, y, x0, x1, mom, tau, centres, vels, omegas, period, s
         and angular velocity (1/dt), lattice units.
     period : (3,) float64
         Box length per axis for the minimum image, or 0 for a non-periodic axis.
-    sol : (9, nx) float64, out
+    sol : (9, n) float64, out
         ``sol[0]`` total weight ``B(eps_1+eps_2, tau)`` (Eq. 22); ``sol[1+4s]`` weight of
         slot s, ``B eps_s / (eps_1+eps_2)``; ``sol[2+4s:5+4s]`` solid velocity of slot s,
         ``U_s = v + omega x r`` with ``r`` from the particle centre to the cell centre.
@@ -132,31 +95,24 @@ def solid_row(eps, ids, z, y, x0, x1, mom, tau, centres, vels, omegas, period, s
         reaction) and the torque ``r x F`` (Eq. 24).
     tid : int
         Chunk index into ``acc`` (see :func:`lbm.kernels.psm.psm_step`).
-    fx0, fx1 : int
-        Forces are accumulated only for cells ``fx0 <= x < fx1`` (cells whose update is
-        redone by the wall pass, or that lie inside a platen, are excluded by the caller).
 
-    Returns
-    -------
-    bool : whether any cell of the row is (partly) solid.
     """
-    any_solid = False
     tm = tau - 0.5
-    for x in range(x0, x1):
+    for k in range(n):
+        y, x = cells[k, 0], cells[k, 1]
         e1 = np.float64(eps[0, z, y, x])
         e2 = np.float64(eps[1, z, y, x])
         et = e1 + e2
-        for k in range(9):
-            sol[k, x] = 0.0
+        for j in range(9):
+            sol[j, k] = 0.0
         if et <= 0.0:
             continue
-        any_solid = True
         bt = et * tm / ((1.0 - et) + tm)
-        sol[0, x] = bt
-        r_ = mom[4, x]
+        sol[0, k] = bt
+        r_ = mom[4, k]
         for s in range(2):
             es = e1 if s == 0 else e2
-            k = 1 + 4 * s
+            j = 1 + 4 * s
             if es <= 0.0:
                 continue
             b = bt * es / et
@@ -171,30 +127,29 @@ def solid_row(eps, ids, z, y, x0, x1, mom, tau, centres, vels, omegas, period, s
             if period[2] > 0.0:
                 rz -= period[2] * np.rint(rz / period[2])
             vx, vy, vz = _rigid_velocity(vels, omegas, p, rx, ry, rz)
-            sol[k, x] = b
-            sol[k + 1, x] = vx
-            sol[k + 2, x] = vy
-            sol[k + 3, x] = vz
-            if x < fx0 or x >= fx1:
-                continue
-            _add_cell_force(acc, tid, p, b * r_, mom[1, x], mom[2, x], mom[3, x], vx, vy, vz,
+            sol[j, k] = b
+            sol[j + 1, k] = vx
+            sol[j + 2, k] = vy
+            sol[j + 3, k] = vz
+            _add_cell_force(acc, tid, p, b * r_, mom[1, k], mom[2, k], mom[3, k], vx, vy, vz,
                             rx, ry, rz)
-    return any_solid
 
 
-@njit(cache=True, fastmath=FASTMATH)
-def collide_psm_row(buf, x0, x1, mom, sol, omega, omega_m, out, z, y):
+@njit(cache=True, fastmath=FASTMATH, _nrt=False)
+def collide_psm_row(buf, x0, x1, mom, sol, omega, omega_m, out):
     """Partially saturated cells collision (Eqs. 20-21, two solids superposed).
 
     ``f_i+ = f_i + (1 - B) (f_i^eq(u) - f_i)/tau
     + sum_s B_s [f_-i - f_i + f_i^eq(rho, U_s) - f_-i^eq(rho, u)]``
-    with ``B = sum_s B_s`` from :func:`solid_row`. Writes ``out[q, z, y, x0:x1]``. The
-    fluid part is TRT when ``omega_m != omega`` (see :func:`collide_bgk_row`).
+    with ``B = sum_s B_s`` from :func:`solid_row` (``B = 0``: the BGK collision, Eq. 13, up to
+    rounding). Writes ``out[q, x0:x1]``. The fluid part is the two-relaxation-time (TRT)
+    variant when ``omega_m != omega``: the even part of each pair relaxes with ``omega =
+    1/tau`` (viscosity), the odd part with ``omega_m``; ``omega_m == omega`` is exactly BGK.
     """
     drho, ux, uy, uz, rho = mom[0], mom[1], mom[2], mom[3], mom[4]
     bt, b1, b2 = sol[0], sol[1], sol[5]
     v1x, v1y, v1z, v2x, v2y, v2z = sol[2], sol[3], sol[4], sol[6], sol[7], sol[8]
-    o0 = out[0, z, y]
+    o0 = out[0]
     bf0 = buf[0]
     w0 = W[0]
     for x in range(x0, x1):
@@ -213,8 +168,8 @@ def collide_psm_row(buf, x0, x1, mom, sol, omega, omega_m, out, z, y):
         ex, ey, ez = EF[q, 0], EF[q, 1], EF[q, 2]
         bq = buf[q]
         bo = buf[o]
-        oq = out[q, z, y]
-        oo = out[o, z, y]
+        oq = out[q]
+        oo = out[o]
         for x in range(x0, x1):
             r = rho[x]
             eu = ex * ux[x] + ey * uy[x] + ez * uz[x]
@@ -294,7 +249,7 @@ def _moments15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12, f13, f14):
 
 @njit(inline="always", **OPT)
 def _pair(fq, fo, w, eu, a, k, c, h, hm):
-    """BGK/TRT collision of the pair ``(q, -q)``, ``eu = e_q . u`` (see collide_bgk_row).
+    """BGK/TRT collision of the pair ``(q, -q)``, ``eu = e_q . u`` (TRT: see collide_psm_row).
 
     Split into the parts even and odd in ``e_q`` (``a = omega base``, ``k = 9/2 omega rho``,
     ``c = 3 omega_m rho``, ``h = omega / 2``, ``hm = omega_m / 2``)::
