@@ -27,24 +27,6 @@ from lbm.walls import (
     pore_pressure_books,
 )
 
-
-@njit(cache=True)
-def _index(z, y, x, nz, ny, nx):
-    """Flat index of cell ``(z, y, x)``, periodic on every axis."""
-    z = nz - 1 if z < 0 else (0 if z == nz else z)
-    y = ny - 1 if y < 0 else (0 if y == ny else y)
-    x = nx - 1 if x < 0 else (0 if x == nx else x)
-    return (z * ny + y) * nx + x
-
-
-@njit(cache=True)
-def _own_slot(q, z, y, x, nz, ny, nx, stride, streamed):
-    """Index in the buffer where ``C_q`` of cell ``(z, y, x)`` is stored."""
-    if streamed:
-        return q * stride + _index(z + E[q, 2], y + E[q, 1], x + E[q, 0], nz, ny, nx)
-    return OPP[q] * stride + _index(z, y, x, nz, ny, nx)
-
-
 #: cells of the perimeter list ahead of the one being gathered whose lines are prefetched.
 #: The cells next to an x platen lie a row apart (15 direction arrays, two lines each), so the
 #: hardware prefetchers miss them: on the paper's 923x832x13 lattice after a bulk step, the
@@ -52,29 +34,57 @@ def _own_slot(q, z, y, x, nz, ny, nx, stride, streamed):
 PREFETCH_AHEAD = 8
 
 
+@njit(cache=True)
+def in_plane_offsets(cells, ny, nx):
+    """``(n, Q)`` int64: ``y * nx + x`` of the cell ``+ e_q`` of each cell ``(y, x)`` of
+    ``cells``, periodic in y and x; with the plane (periodic in z) it gives the index of every
+    slot a perimeter cell reads or writes (:func:`_slot`)."""
+    n = len(cells)
+    offsets = np.empty((n, Q), np.int64)
+    for k in range(n):
+        for q in range(Q):
+            y = cells[k, 0] + E[q, 1]
+            x = cells[k, 1] + E[q, 0]
+            y = ny - 1 if y < 0 else (0 if y == ny else y)
+            x = nx - 1 if x < 0 else (0 if x == nx else x)
+            offsets[k, q] = y * nx + x
+    return offsets
+
+
 @njit(inline="always")
-def _prefetch_cell(buf, stride, nz, ny, nx, z, y, x):
-    """Prefetch every slot cell ``(z, y, x)`` reads or writes in a step (either layout): each
-    direction ``q`` at the cell and at the cell ``+ e_q``."""
+def _slot(r, s, z, k, offsets, nz, ny, nx, stride):
+    """Index in the buffer of direction ``r`` at the cell ``+ e_s`` of perimeter cell ``k`` in
+    plane ``z``. A cell's own ``C_q`` sits in direction ``q`` at the cell ``+ e_q`` when the
+    buffer is streamed, else in direction ``-q`` at the cell (:mod:`lbm.kernels.inplace`)."""
+    zs = z + E[s, 2]
+    zs = nz - 1 if zs < 0 else (0 if zs == nz else zs)
+    return r * stride + zs * (ny * nx) + offsets[k, s]
+
+
+@njit(inline="always")
+def _prefetch_cell(buf, stride, nz, ny, nx, z, k, offsets):
+    """Prefetch every slot perimeter cell ``k`` reads or writes in a step (either layout):
+    each direction ``q`` at the cell and at the cell ``+ e_q``."""
     for q in range(Q):
-        prefetch(buf, q * stride + _index(z, y, x, nz, ny, nx))
-        prefetch(buf, q * stride + _index(z + E[q, 2], y + E[q, 1], x + E[q, 0], nz, ny, nx))
+        prefetch(buf, _slot(q, 0, z, k, offsets, nz, ny, nx, stride))
+        prefetch(buf, _slot(q, q, z, k, offsets, nz, ny, nx, stride))
 
 
 @njit(cache=True, _nrt=False)
-def _plane_densities(buf, stride, nz, ny, nx, streamed, z, cells, rho):
-    """``rho[z, y, x]``: density of the own populations of each cell ``(y, x)`` of ``cells``
-    in plane ``z``."""
+def _plane_densities(buf, stride, nz, ny, nx, streamed, z, cells, offsets, rho):
+    """``rho[z, y, x]``: density of the own populations (:func:`_slot`) of each cell
+    ``(y, x)`` of ``cells`` in plane ``z``."""
     n = len(cells)
     for k in range(n):
         if k + PREFETCH_AHEAD < n:
-            _prefetch_cell(buf, stride, nz, ny, nx, z, cells[k + PREFETCH_AHEAD, 0],
-                           cells[k + PREFETCH_AHEAD, 1])
-        y, x = cells[k, 0], cells[k, 1]
+            _prefetch_cell(buf, stride, nz, ny, nx, z, k + PREFETCH_AHEAD, offsets)
         d = 1.0
         for q in range(Q):
-            d += buf[_own_slot(q, z, y, x, nz, ny, nx, stride, streamed)]
-        rho[z, y, x] = d
+            if streamed:
+                d += buf[_slot(q, q, z, k, offsets, nz, ny, nx, stride)]
+            else:
+                d += buf[_slot(OPP[q], 0, z, k, offsets, nz, ny, nx, stride)]
+        rho[z, cells[k, 0], cells[k, 1]] = d
 
 
 @njit(parallel=True, cache=True)
@@ -82,49 +92,55 @@ def perimeter_densities(buf, stride, nz, ny, nx, streamed, rect, xwall, window, 
     """``rho[z, y, x]`` = density of every perimeter cell of ``rect`` in ``window`` (before a
     step)."""
     cells = perimeter_cells(rect, xwall, window)
+    offsets = in_plane_offsets(cells, ny, nx)
     for c in prange(nz):
         # numba may type a prange index unsigned; z - 1 must stay an integer
-        _plane_densities(buf, stride, nz, ny, nx, streamed, np.int64(c), cells, rho)
+        _plane_densities(buf, stride, nz, ny, nx, streamed, np.int64(c), cells, offsets, rho)
 
 
 @njit(cache=True, fastmath=FASTMATH, _nrt=False)
-def _update_plane(buf, stride, nz, ny, nx, odd, rho, z, cells, rect, xwall, vw, tau, omega_m,
-                  eps, ids, centres, vels, omegas, period, pulled, mom, sol, out, acc, chunk,
-                  wacc):
+def _update_plane(buf, stride, nz, ny, nx, odd, rho, z, cells, offsets, rect, xwall, vw, tau,
+                  omega_m, eps, ids, centres, vels, omegas, period, pulled, mom, sol, out, acc,
+                  chunk, wacc):
     """The perimeter cells ``cells`` of plane ``z``: gather with bounce-back, collide
     (:func:`lbm.walls.collide_gathered_row`, forces into ``acc[chunk]``), store for the next
     step. Each cell stores only into slots it read itself, so gathering the whole plane first
     is race-free. Compiled without reference counting, as :func:`lbm.walls.wall_step`'s
-    plane function (see there)."""
-    streamed = not odd
+    plane function (see there).
+
+    Slots (:func:`_slot`, ``-q`` the direction opposite ``q``): the incoming ``q`` is
+    ``C_q`` of the neighbour ``x - e_q``, which in an odd step sits in direction ``-q`` at
+    ``x - e_q = x + e_-q`` and in an even one in direction ``q`` at the cell; through a wall it
+    is the cell's own outgoing ``-q``, in direction ``q`` at the cell (odd) or ``-q`` at
+    ``x + e_-q`` (even). The collided ``q`` goes where the next step reads it: direction ``q``
+    at ``x + e_q`` (odd) or ``-q`` at the cell (even)."""
     n = len(cells)
     for k in range(n):
         if k + PREFETCH_AHEAD < n:
-            ya, xa = cells[k + PREFETCH_AHEAD, 0], cells[k + PREFETCH_AHEAD, 1]
-            _prefetch_cell(buf, stride, nz, ny, nx, z, ya, xa)
+            ka = k + PREFETCH_AHEAD
+            _prefetch_cell(buf, stride, nz, ny, nx, z, ka, offsets)
             for s in range(2):   # the particle slots of the cell, read by solid_row
-                e = ((s * eps.shape[1] + z) * eps.shape[2] + ya) * eps.shape[3] + xa
+                e = ((s * eps.shape[1] + z) * eps.shape[2] + cells[ka, 0]) * eps.shape[3] \
+                    + cells[ka, 1]
                 prefetch(eps, e)
                 prefetch(ids, e)
         y, x = cells[k, 0], cells[k, 1]
         for q in range(Q):
-            # the incoming q: C_q of the neighbour x - e_q ...
-            if odd:
-                src = OPP[q] * stride + _index(z - E[q, 2], y - E[q, 1], x - E[q, 0], nz, ny,
-                                               nx)
-            else:
-                src = q * stride + _index(z, y, x, nz, ny, nx)
-            # ... or, through a wall, the cell's own outgoing -q
-            own = _own_slot(OPP[q], z, y, x, nz, ny, nx, stride, streamed)
+            o = OPP[q]
+            at_cell = _slot(q, 0, z, k, offsets, nz, ny, nx, stride)
+            across = _slot(o, o, z, k, offsets, nz, ny, nx, stride)
+            src, own = (across, at_cell) if odd else (at_cell, across)
             pulled[q, k] = bounce_back_link(q, buf[src], buf[own], rho[z, y, x], y, x, rect,
                                             xwall, vw, wacc)
         pore_pressure_books(eps, z, y, x, rect, xwall, rho[z, y, x], wacc)
     collide_gathered_row(pulled, z, cells, n, tau, omega_m, eps, ids, centres, vels, omegas,
                          period, mom, sol, acc, chunk, out)
     for k in range(n):
-        y, x = cells[k, 0], cells[k, 1]
-        for q in range(Q):   # stored where the next step reads it: the layout flips
-            buf[_own_slot(q, z, y, x, nz, ny, nx, stride, odd)] = out[q, k]
+        for q in range(Q):
+            if odd:
+                buf[_slot(q, q, z, k, offsets, nz, ny, nx, stride)] = out[q, k]
+            else:
+                buf[_slot(OPP[q], 0, z, k, offsets, nz, ny, nx, stride)] = out[q, k]
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
@@ -135,6 +151,7 @@ def inplace_wall_step(buf, stride, nz, ny, nx, odd, rho, rect, xwall, vw, tau, o
     with the same ``acc`` chunks). ``rho`` from :func:`perimeter_densities` before the step;
     ``wacc`` (nz, 4, 6) out, and the other parameters, as in :func:`lbm.walls.wall_step`."""
     cells = perimeter_cells(rect, xwall, window)
+    offsets = in_plane_offsets(cells, ny, nx)
     n = len(cells)
     wacc[:] = 0.0
     nchunk = acc.shape[0]
@@ -144,6 +161,6 @@ def inplace_wall_step(buf, stride, nz, ny, nx, odd, rho, rect, xwall, vw, tau, o
         sol = np.empty((9, n))
         out = np.empty((Q, n), buf.dtype)
         for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
-            _update_plane(buf, stride, nz, ny, nx, odd, rho, z, cells, rect, xwall, vw, tau,
-                          omega_m, eps, ids, centres, vels, omegas, period, pulled, mom, sol,
-                          out, acc, c, wacc[z])
+            _update_plane(buf, stride, nz, ny, nx, odd, rho, z, cells, offsets, rect, xwall, vw,
+                          tau, omega_m, eps, ids, centres, vels, omegas, period, pulled, mom,
+                          sol, out, acc, c, wacc[z])
