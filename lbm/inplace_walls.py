@@ -76,8 +76,12 @@ def _plane_densities(buf, stride, nz, ny, nx, streamed, z, cells, offsets, rho):
     ``(y, x)`` of ``cells`` in plane ``z``."""
     n = len(cells)
     for k in range(n):
-        if k + PREFETCH_AHEAD < n:
-            _prefetch_cell(buf, stride, nz, ny, nx, z, k + PREFETCH_AHEAD, offsets)
+        ka = min(k + PREFETCH_AHEAD, n - 1)
+        for q in range(Q):
+            if streamed:
+                prefetch(buf, _slot(q, q, z, ka, offsets, nz, ny, nx, stride))
+            else:
+                prefetch(buf, _slot(OPP[q], 0, z, ka, offsets, nz, ny, nx, stride))
         d = 1.0
         for q in range(Q):
             if streamed:
