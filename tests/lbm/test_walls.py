@@ -3,10 +3,12 @@
 import numpy as np
 import pytest
 
+from lbm.inplace_walls import in_plane_offsets
+from lbm.lattice import E
 from lbm.solver import FluidSolver, PlatenState
 from lbm.units import UnitConverter
 from lbm.validation import run_compression, run_couette, run_poiseuille
-from lbm.walls import fluid_rectangle
+from lbm.walls import fluid_rectangle, perimeter_cells
 
 UNITS = UnitConverter.from_tau(dx=0.123e-6, nu=1.12e-6, rho=1000.0, tau=1.0)
 
@@ -98,3 +100,31 @@ def test_platen_pore_pressure_leaves_out_the_fluid_inside_particles():
     length_z = (solver.platen_positions_si()[3] - solver.platen_positions_si()[2]) * 9 * dx
     exchange = -solver.platen_forces_si()[0, 0] / length_z
     assert exchange > 1.1 * p1
+
+
+@pytest.mark.parametrize("xwall", [True, False])
+def test_perimeter_cells_are_each_perimeter_cell_of_the_window_once_row_by_row(xwall):
+    # the platen passes update exactly these cells, in this order (which fixes the order of
+    # the force and platen sums); pure logic against the definition, on random rectangles
+    rng = np.random.default_rng(3)
+    nx, ny = 14, 11
+    for _ in range(40):
+        i0, i1 = (sorted(rng.choice(np.arange(1, nx - 1), 2, replace=False)) if xwall
+                  else (0, nx - 1))
+        j0, j1 = sorted(rng.choice(np.arange(1, ny - 1), 2, replace=False))
+        x0, y0 = rng.integers(0, nx // 2), rng.integers(0, ny // 2)
+        window = np.array([x0, rng.integers(x0 + 1, nx + 1), y0, rng.integers(y0 + 1, ny + 1)])
+        rect = np.array([i0, i1, j0, j1])
+        expected = [(y, x) for y in range(j0, j1 + 1) for x in range(i0, i1 + 1)
+                    if window[0] <= x < window[1] and window[2] <= y < window[3]
+                    and (y in (j0, j1) or (xwall and x in (i0, i1)))]
+        assert [tuple(c) for c in perimeter_cells(rect, xwall, window)] == expected
+
+
+def test_in_plane_offsets_are_the_periodic_neighbours_of_each_cell():
+    ny, nx = 6, 5
+    cells = np.array([(y, x) for y in range(ny) for x in range(nx)], dtype=np.int64)
+    offsets = in_plane_offsets(cells, ny, nx)
+    for k, (y, x) in enumerate(cells):
+        for q, e in enumerate(E):
+            assert offsets[k, q] == ((y + e[1]) % ny) * nx + (x + e[0]) % nx
