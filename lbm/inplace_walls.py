@@ -20,12 +20,7 @@ from numba import njit, prange
 from lbm.kernels import FASTMATH
 from lbm.kernels.intrinsics import prefetch
 from lbm.lattice import OPP, E, Q
-from lbm.walls import (
-    bounce_back_link,
-    collide_gathered_row,
-    perimeter_cells,
-    pore_pressure_books,
-)
+from lbm.walls import bounce_back_link, collide_gathered_row, pore_pressure_books
 
 #: cells of the perimeter list ahead of the one being gathered whose lines are prefetched.
 #: The cells next to an x platen lie a row apart (15 direction arrays, two lines each), so the
@@ -62,6 +57,14 @@ def _slot(r, s, z, k, offsets, nz, ny, nx, stride):
 
 
 @njit(inline="always")
+def _own_slot(q, streamed, z, k, offsets, nz, ny, nx, stride):
+    """Index of perimeter cell ``k``'s own ``C_q`` (see :func:`_slot`)."""
+    if streamed:
+        return _slot(q, q, z, k, offsets, nz, ny, nx, stride)
+    return _slot(OPP[q], 0, z, k, offsets, nz, ny, nx, stride)
+
+
+@njit(inline="always")
 def _prefetch_cell(buf, stride, nz, ny, nx, z, k, offsets):
     """Prefetch every slot perimeter cell ``k`` reads or writes in a step (either layout):
     each direction ``q`` at the cell and at the cell ``+ e_q``."""
@@ -72,31 +75,23 @@ def _prefetch_cell(buf, stride, nz, ny, nx, z, k, offsets):
 
 @njit(cache=True, _nrt=False)
 def _plane_densities(buf, stride, nz, ny, nx, streamed, z, cells, offsets, rho):
-    """``rho[z, y, x]``: density of the own populations (:func:`_slot`) of each cell
-    ``(y, x)`` of ``cells`` in plane ``z``."""
+    """``rho[z, y, x]``: density of the own populations of each cell ``(y, x)`` of ``cells``
+    in plane ``z``."""
     n = len(cells)
     for k in range(n):
         ka = min(k + PREFETCH_AHEAD, n - 1)
-        for q in range(Q):
-            if streamed:
-                prefetch(buf, _slot(q, q, z, ka, offsets, nz, ny, nx, stride))
-            else:
-                prefetch(buf, _slot(OPP[q], 0, z, ka, offsets, nz, ny, nx, stride))
         d = 1.0
         for q in range(Q):
-            if streamed:
-                d += buf[_slot(q, q, z, k, offsets, nz, ny, nx, stride)]
-            else:
-                d += buf[_slot(OPP[q], 0, z, k, offsets, nz, ny, nx, stride)]
+            prefetch(buf, _own_slot(q, streamed, z, ka, offsets, nz, ny, nx, stride))
+            d += buf[_own_slot(q, streamed, z, k, offsets, nz, ny, nx, stride)]
         rho[z, cells[k, 0], cells[k, 1]] = d
 
 
 @njit(parallel=True, cache=True)
-def perimeter_densities(buf, stride, nz, ny, nx, streamed, rect, xwall, window, rho):
-    """``rho[z, y, x]`` = density of every perimeter cell of ``rect`` in ``window`` (before a
-    step)."""
-    cells = perimeter_cells(rect, xwall, window)
-    offsets = in_plane_offsets(cells, ny, nx)
+def perimeter_densities(buf, stride, nz, ny, nx, streamed, cells, offsets, rho):
+    """``rho[z, y, x]`` = density of every perimeter cell (``cells`` from
+    :func:`lbm.walls.perimeter_cells`, ``offsets`` from :func:`in_plane_offsets`) before a
+    step."""
     for c in prange(nz):
         # numba may type a prange index unsigned; z - 1 must stay an integer
         _plane_densities(buf, stride, nz, ny, nx, streamed, np.int64(c), cells, offsets, rho)
@@ -140,22 +135,18 @@ def _update_plane(buf, stride, nz, ny, nx, odd, rho, z, cells, offsets, rect, xw
     collide_gathered_row(pulled, z, cells, n, tau, omega_m, eps, ids, centres, vels, omegas,
                          period, mom, sol, acc, chunk, out)
     for k in range(n):
-        for q in range(Q):
-            if odd:
-                buf[_slot(q, q, z, k, offsets, nz, ny, nx, stride)] = out[q, k]
-            else:
-                buf[_slot(OPP[q], 0, z, k, offsets, nz, ny, nx, stride)] = out[q, k]
+        for q in range(Q):   # where the next step reads it: the layout flips
+            buf[_own_slot(q, odd, z, k, offsets, nz, ny, nx, stride)] = out[q, k]
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
-def inplace_wall_step(buf, stride, nz, ny, nx, odd, rho, rect, xwall, vw, tau, omega_m, eps,
-                      ids, centres, vels, omegas, period, window, acc, wacc):
-    """Update the perimeter cells of the fluid rectangle ``rect`` inside ``window`` in an odd
-    or even in-place step (after :func:`lbm.kernels.inplace.inplace_step` on the interior,
-    with the same ``acc`` chunks). ``rho`` from :func:`perimeter_densities` before the step;
-    ``wacc`` (nz, 4, 6) out, and the other parameters, as in :func:`lbm.walls.wall_step`."""
-    cells = perimeter_cells(rect, xwall, window)
-    offsets = in_plane_offsets(cells, ny, nx)
+def inplace_wall_step(buf, stride, nz, ny, nx, odd, rho, cells, offsets, rect, xwall, vw, tau,
+                      omega_m, eps, ids, centres, vels, omegas, period, acc, wacc):
+    """Update the perimeter cells ``cells`` of the fluid rectangle ``rect`` (with their
+    ``offsets``, as for :func:`perimeter_densities`) in an odd or even in-place step (after
+    :func:`lbm.kernels.inplace.inplace_step` on the interior, with the same ``acc`` chunks).
+    ``rho`` from :func:`perimeter_densities` before the step; ``wacc`` (nz, 4, 6) out, and the
+    other parameters, as in :func:`lbm.walls.wall_step`."""
     n = len(cells)
     wacc[:] = 0.0
     nchunk = acc.shape[0]

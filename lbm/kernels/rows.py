@@ -95,7 +95,6 @@ def solid_row(eps, ids, z, cells, n, mom, tau, centres, vels, omegas, period, so
         reaction) and the torque ``r x F`` (Eq. 24).
     tid : int
         Chunk index into ``acc`` (see :func:`lbm.kernels.psm.psm_step`).
-
     """
     tm = tau - 0.5
     for k in range(n):
