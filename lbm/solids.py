@@ -21,7 +21,7 @@ sum past 1 (overlapping particles) both are scaled so the sum is 1.
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import get_num_threads, njit, prange
 
 from lbm.kernels import FASTMATH
 
@@ -235,7 +235,6 @@ def numbered_as_given(ids, src):
     return lookup[ids]
 
 
-@njit(parallel=True, cache=True, fastmath=FASTMATH, error_model="numpy")
 def map_spheres(centres, radii, periodic, eps, ids):
     """Fill the covering fractions and particle indices of every cell.
 
@@ -253,17 +252,32 @@ def map_spheres(centres, radii, periodic, eps, ids):
     ids : (2, nz, ny, nx) int32, out
         Particle indices (-1 where empty).
 
-    Parallel over z planes (each plane written by one thread only: no races); the
-    result does not depend on the thread count.
+    Parallel over blocks of rows (each row written by one block only: no races). Each z
+    plane is cut into enough blocks for 8 per thread, at most one per 16 rows, so that they
+    balance over the threads when a few central planes hold most of the spheres' cells (the
+    paper's 13 planes on 2 threads: 47-48 ms against 51-52 ms with one block per plane).
+    Each cell meets the spheres in the same order in any split, so the result does not
+    depend on the thread count.
     """
+    ny, nz = eps.shape[2], eps.shape[1]
+    ny_blocks = max(1, min(ny // 16, -(-8 * get_num_threads() // nz)))
+    _map_row_blocks(centres, radii, periodic, eps, ids, ny_blocks)
+
+
+@njit(parallel=True, cache=True, fastmath=FASTMATH, error_model="numpy")
+def _map_row_blocks(centres, radii, periodic, eps, ids, ny_blocks):
+    """:func:`map_spheres` with each z plane cut into ``ny_blocks`` blocks of rows."""
     nz, ny, nx = eps.shape[1], eps.shape[2], eps.shape[3]
     n = centres.shape[0]
     # visiting particles in order of y keeps the touched rows in cache
     order = np.argsort(centres[:, 1] * nx + centres[:, 0])
     rmax = radii.max() if n > 0 else 0.0
-    for z in prange(nz):
-        fresh = np.ones(ny, np.bool_)  # rows not cleared yet (see _clear_row)
-        two = np.zeros(ny, np.bool_)  # rows with a second slot: only they may need renormalising
+    for task in prange(nz * ny_blocks):
+        z = task // ny_blocks
+        y0 = (task % ny_blocks) * ny // ny_blocks
+        y1 = (task % ny_blocks + 1) * ny // ny_blocks
+        fresh = np.ones(y1 - y0, np.bool_)  # rows not cleared yet (see _clear_row)
+        two = np.zeros(y1 - y0, np.bool_)  # rows with a second slot: only they may need renormalising
         frac = np.empty(2 * int(rmax + _HALF_DIAG) + 3 + _CHUNK)
         for k in range(n):
             p = order[k]
@@ -279,10 +293,8 @@ def map_spheres(centres, radii, periodic, eps, ids):
             ylo = int(math.ceil(centres[p, 1] - ry))
             yhi = int(math.floor(centres[p, 1] + ry))
             for yy in range(ylo, yhi + 1):
-                y = yy
-                if periodic[1]:
-                    y = yy % ny
-                elif yy < 0 or yy >= ny:
+                y = yy % ny if periodic[1] else yy
+                if y < y0 or y >= y1:
                     continue
                 dy = yy - centres[p, 1]
                 rem = reach * reach - dz * dz - dy * dy
@@ -292,16 +304,16 @@ def map_spheres(centres, radii, periodic, eps, ids):
                 xlo = int(math.ceil(centres[p, 0] - rx))
                 xhi = int(math.floor(centres[p, 0] + rx))
                 m = xhi - xlo + 1
-                if fresh[y]:
+                if fresh[y - y0]:
                     _clear_row(eps, ids, z, y)
-                    fresh[y] = False
+                    fresh[y - y0] = False
                 _row_fractions(dy, dz, r, centres[p, 0], xlo, m, frac)
                 if _insert_row(eps, ids, z, y, xlo, m, nx, periodic[0], frac, p):
-                    two[y] = True
-        for y in range(ny):
-            if fresh[y]:
+                    two[y - y0] = True
+        for y in range(y0, y1):
+            if fresh[y - y0]:
                 _clear_row(eps, ids, z, y)
-            if not two[y]:
+            if not two[y - y0]:
                 continue
             for x in range(nx):
                 t = eps[0, z, y, x] + eps[1, z, y, x]

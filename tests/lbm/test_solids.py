@@ -1,9 +1,11 @@
 """Sphere mapping: exact inside/outside cells, volume, smoothness, slots."""
 
+import numba
 import numpy as np
 import pytest
 
 from lbm.solids import (
+    _map_row_blocks,
     cell_fraction,
     cube_fraction_below_plane,
     map_spheres,
@@ -93,6 +95,32 @@ def test_sphere_wraps_across_periodic_boundary_and_is_clipped_otherwise():
     assert abs(eps.astype(np.float64).sum() / vol - 1) < 0.01
     eps, _ = _map([[-0.5, 12.0, 12.0]], [3.0], periodic=(False, True, True))
     assert 0.3 < eps.astype(np.float64).sum() / vol < 0.7
+
+
+@pytest.mark.parametrize("periodic", [(True, True, True), (False, True, False)])
+def test_mapping_is_the_same_for_any_split_into_row_blocks_and_any_thread_count(periodic):
+    # overlapping spheres across the periodic faces: the blocks' rows wrap and meet two slots
+    rng = np.random.default_rng(3)
+    centres = rng.random((50, 3)) * [30.0, 37.0, 11.0] - [2.0, 2.0, 1.0]
+    radii = 1.0 + 4.0 * rng.random(50)
+    args = (centres, radii, np.array(periodic))
+    whole = np.zeros((2, 11, 37, 30), np.float32), np.zeros((2, 11, 37, 30), np.int32)
+    _map_row_blocks(*args, *whole, 1)
+    assert (whole[0][1] > 0).any()
+    for blocks in (2, 5, 37):
+        split = np.full_like(whole[0], 9.0), np.full_like(whole[1], 9)
+        _map_row_blocks(*args, *split, blocks)
+        np.testing.assert_array_equal(split[0], whole[0])
+        np.testing.assert_array_equal(split[1], whole[1])
+    threads = numba.get_num_threads()
+    try:
+        for n in {1, threads}:
+            numba.set_num_threads(n)
+            eps, ids = _map(centres, radii, shape=(11, 37, 30), periodic=periodic)
+            np.testing.assert_array_equal(eps, whole[0])
+            np.testing.assert_array_equal(ids, whole[1])
+    finally:
+        numba.set_num_threads(threads)
 
 
 def test_row_order_goes_plane_by_plane_then_row_by_row_whatever_the_given_order():
