@@ -277,7 +277,7 @@ def _map_row_blocks(centres, radii, periodic, eps, ids, ny_blocks):
         y0 = (task % ny_blocks) * ny // ny_blocks
         y1 = (task % ny_blocks + 1) * ny // ny_blocks
         fresh = np.ones(y1 - y0, np.bool_)  # rows not cleared yet (see _clear_row)
-        two = np.zeros(y1 - y0, np.bool_)  # rows with a second slot: only they may need renormalising
+        two = np.zeros(y1 - y0, np.bool_)  # rows with a second slot: may need renormalising
         frac = np.empty(2 * int(rmax + _HALF_DIAG) + 3 + _CHUNK)
         for k in range(n):
             p = order[k]
