@@ -281,6 +281,7 @@ class BiaxialConfig:
 
 
 FLUID_SCHEMES = ("aa", "pull")
+FLUID_PRECISIONS = ("fp64", "fp32")
 
 
 @dataclass(frozen=True)
@@ -301,11 +302,22 @@ class FluidConfig:
     """Lattice population storage (:class:`lbm.solver.FluidSolver`,
     :class:`lbm.parallel.ParallelFluid`): ``aa`` one grid advanced in place (faster), or
     ``pull`` two grids. Serial and MPI runs of the same scheme agree to round-off."""
+    precision: str = "fp64"
+    """Storage and arithmetic of the lattice populations: ``fp64``, or ``fp32`` (the
+    shifted populations ``f - w`` in float32, so that the small density deviations of an
+    undrained test keep their digits; the platen pass and the force sums stay fp64). fp32
+    moves half the bytes and holds 0.6 of the memory: an LBM step of the paper's lattice
+    took 0.72-0.81 of the fp64 step, the demo's coupled step 0.78-0.84. The undrained demo
+    to 1% strain ends within 2.5e-6 of the fp64 run in p', q and the pore pressure, with
+    the fluid mass between the platens kept to 3.9e-11 (``docs/lbm.md``, Precision)."""
 
     def __post_init__(self):
         _positive("fluid", self, "viscosity", "density", "dx", "compressibility")
         if self.scheme not in FLUID_SCHEMES:
             _fail("fluid", "scheme", self.scheme, f"must be one of {', '.join(FLUID_SCHEMES)}")
+        if self.precision not in FLUID_PRECISIONS:
+            _fail("fluid", "precision", self.precision,
+                  f"must be one of {', '.join(FLUID_PRECISIONS)}")
         if self.tau is None and self.compressibility is None:
             object.__setattr__(self, "tau", 1.0)
         if self.tau is not None and self.compressibility is not None:

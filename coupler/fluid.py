@@ -126,15 +126,16 @@ def make_solver(config: Config, units: UnitConverter, shape, origin, comm=None):
     """The run's lattice on the box of :func:`lattice_box`: :class:`lbm.solver.FluidSolver`,
     or with ``comm`` (mpi4py, several ranks) :class:`lbm.parallel.ParallelFluid` cut into
     y blocks, one per rank (the processor grid LIGGGHTS is given, ``1 x ranks x 1``); both
-    with the population storage of ``[fluid] scheme``."""
+    with the population storage of ``[fluid] scheme`` and ``precision``."""
     if comm is None:
-        solver = FluidSolver(shape=shape, units=units, origin=origin, precision="fp64",
+        solver = FluidSolver(shape=shape, units=units, origin=origin,
+                             precision=config.fluid.precision,
                              walls=True, scheme=config.fluid.scheme)
     else:
         from lbm.parallel import ParallelFluid
 
         solver = ParallelFluid(shape, units, comm=comm, dims=(1, comm.Get_size()),
-                               origin=origin, precision="fp64", walls=True,
+                               origin=origin, precision=config.fluid.precision, walls=True,
                                scheme=config.fluid.scheme)
     solver.mach_limit = config.coupling.mach_limit
     return solver

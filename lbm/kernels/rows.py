@@ -27,12 +27,13 @@ is computed once.
 """
 
 import numpy as np
-from numba import njit, uint64
+from numba import njit, types, uint64
+from numba.extending import overload
 
 from lbm.kernels import FASTMATH, OPT, ROW
 from lbm.kernels.intrinsics import LINE_BYTES, bits_float, float_bits, stream_line, typed
 from lbm.kernels.stores import empty_on_line
-from lbm.lattice import OPP, E, Q, W
+from lbm.lattice import OPP, W_FP32, E, Q, W
 
 PAIRS = np.array([q for q in range(1, Q) if q < OPP[q]], dtype=np.int64)
 EF = E.astype(np.float64)
@@ -215,6 +216,7 @@ R_RHO, R_UX, R_UY, R_UZ, R_U2 = 15, 16, 17, 18, 19
 R_BT, R_B1, R_V1, R_B2, R_V2 = 20, 21, 22, 25, 26  # R_V1/R_V2: x, y, z in three rows each
 NROW = 29
 W0, W1, W7 = float(W[0]), float(W[1]), float(W[7])
+W0_FP32, W1_FP32, W7_FP32 = float(W_FP32[0]), float(W_FP32[1]), float(W_FP32[7])
 EX = E[:, 0].copy()
 EY = E[:, 1].copy()
 EZ = E[:, 2].copy()
@@ -229,6 +231,24 @@ def row_buffer(like):
     """A flat ``NROW * S`` row buffer of the type of array ``like``, starting on a 64-byte line
     (:func:`lbm.kernels.stores.empty_on_line`)."""
     return empty_on_line(NROW * S, like.dtype)
+
+
+def cell_weights(like):
+    """The rest, axis and diagonal weights in the type of ``like``: :data:`lbm.lattice.W`
+    in float64, :data:`lbm.lattice.W_FP32` (summing to exactly 1, so that the collision
+    keeps the mass) in float32."""
+    if np.asarray(like).dtype == np.float32:
+        return np.float32(W0_FP32), np.float32(W1_FP32), np.float32(W7_FP32)
+    return W0, W1, W7
+
+
+@overload(cell_weights, inline="always")
+def _cell_weights(like):
+    if like == types.float32:
+        return lambda like: (np.float32(W0_FP32), np.float32(W1_FP32), np.float32(W7_FP32))
+    if like == types.float64:
+        return lambda like: (W0, W1, W7)
+    return None
 
 
 @njit(inline="always", **OPT)
@@ -269,7 +289,7 @@ def _bgk15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12, f13, f14, omeg
     """
     drho, rho, ux, uy, uz, u2 = _moments15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11,
                                            f12, f13, f14)
-    w0, w1, w7 = typed(W0, f0), typed(W1, f0), typed(W7, f0)
+    w0, w1, w7 = cell_weights(f0)
     h = typed(0.5, f0)
     base = drho - typed(1.5, f0) * rho * u2
     a = omega * base
@@ -317,7 +337,8 @@ def _psm15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12, f13, f14, omeg
     """
     drho, rho, ux, uy, uz, u2 = _moments15(f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11,
                                            f12, f13, f14)
-    w0, w1, w7, c15 = typed(W0, f0), typed(W1, f0), typed(W7, f0), typed(1.5, f0)
+    w0, w1, w7 = cell_weights(f0)
+    c15 = typed(1.5, f0)
     h = typed(0.5, f0)
     base = drho - c15 * rho * u2
     bases = bt * drho - c15 * rho * (b1 * (v1x * v1x + v1y * v1y + v1z * v1z)

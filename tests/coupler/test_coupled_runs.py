@@ -11,7 +11,7 @@ import h5py
 import numpy as np
 import pytest
 
-from coupler.config import config_from_dict
+from coupler.config import ConfigError, config_from_dict
 
 pytestmark = pytest.mark.slow
 
@@ -69,6 +69,34 @@ def test_undrained_biaxial_conserves_fluid_mass_and_raises_pore_pressure(prepare
         # the fluid is introduced at rest (no force on the skeleton), then loads it
         seepage = ts["seepage_q"][...]
         assert seepage[0] == 0.0 and np.all(np.isfinite(seepage)) and np.any(seepage != 0.0)
+
+
+def test_fp32_lattice_gives_the_undrained_response_of_the_fp64_one(prepared, tmp_path):
+    """``[fluid] precision = "fp32"`` against fp64 on the same specimen and loading: the fluid
+    mass between the platens conserved to fp32 round-off (bound 2e-10; measured -1.5e-11
+    here in 282 LBM steps, -3.9e-11 on the demo over 1% strain, where the nearest float32
+    weights, which sum past 1, gave 1.7e-9), and p', q and the pore pressure within 1e-6 of
+    sigma_c of the fp64 run (measured 1.3e-8; the demo to 1% strain: 2.5e-6 relative)."""
+    from coupler.undrained import run_undrained_biaxial
+
+    base = prepared[0]
+    runs = {}
+    for precision in ("fp64", "fp32"):
+        config = coupled_config(base, run={"output_dir": str(tmp_path / precision)},
+                                fluid={"precision": precision},
+                                biaxial={"axial_strain_final": 0.002})
+        _copy_specimen(base, config)
+        runs[precision] = run_undrained_biaxial(config)
+    assert abs(runs["fp32"]["fluid_mass_change_rel"]) < 2e-10
+    sigma_c = base.specimen.confining_stress
+    for key in ("p_final", "q_final", "pore_pressure_final"):
+        assert abs(runs["fp32"][key] - runs["fp64"][key]) < 1e-6 * sigma_c, key
+    assert abs(runs["fp64"]["pore_pressure_final"]) > 0.01 * sigma_c
+    # a checkpoint continues only in its own precision
+    mixed = coupled_config(base, run={"output_dir": str(tmp_path / "fp64")},
+                           fluid={"precision": "fp32"}, biaxial={"axial_strain_final": 0.002})
+    with pytest.raises(ConfigError, match=r"\[fluid\] precision: the checkpoint .* holds fp64"):
+        run_undrained_biaxial(mixed, restart=True)
 
 
 def test_killed_and_restarted_coupled_run_matches_the_uninterrupted_one(prepared, tmp_path):

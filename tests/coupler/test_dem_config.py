@@ -33,6 +33,7 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
         ({"biaxial": {"snapshot_strains": [0.5]}}, "[biaxial] snapshot_strains"),
         ({"fluid": {"tau": 1.0, "compressibility": 1e-6}}, "[fluid] tau"),
         ({"fluid": {"tau": 0.4}}, "[fluid] tau"),
+        ({"fluid": {"precision": "fp16"}}, "[fluid] precision = 'fp16': must be one of fp64, fp32"),
         ({"coupling": {"bvalue_compressibilities": [-1e-6]}},
          "[coupling] bvalue_compressibilities"),
         ({"specimens": {}}, "did you mean [specimen]"),

@@ -245,3 +245,28 @@ def test_psm_step_equals_the_reference_equations(size, dtype):
     got = acc.sum(axis=0)
     bound = 1e-11 if dtype == np.float64 else 1e-6
     assert np.abs(got - ref_acc).max() < bound * np.abs(ref_acc).max()
+
+
+@pytest.mark.parametrize("collision", ["bgk", "psm"])
+def test_fp32_collision_keeps_the_mass_without_bias(collision):
+    # An fp32 step adds a mean (w0 + 6 w1 + 8 w7 - 1) omega drho per cell: the nearest
+    # float32 weights gave +7.6e-9 drho per cell and step here; lattice.W_FP32 sums to 1,
+    # measured -6e-10 (unbiased round-off of 65,536 random cells at rest). Bound 2e-9.
+    from lbm.solver import FluidSolver
+    from lbm.units import UnitConverter
+
+    units = UnitConverter.from_tau(dx=0.123e-6, nu=1.12e-6, rho=1000.0, tau=0.9)
+    nx, ny, nz = shape = (64, 64, 16)
+    rng = np.random.default_rng(0)
+    solver = FluidSolver(shape, units, walls=False, precision="fp32")
+    drho = 1e-4 * (1.0 + 0.5 * rng.random((nz, ny, nx)))
+    speed = 1e-4 * rng.standard_normal((nz, ny, nx, 3)) * units.dx / units.dt
+    solver.set_equilibrium(1.0 + drho, speed)
+    if collision == "psm":  # a sphere covering part of the box, at rest
+        solver.set_particles(np.array([[32.0, 32.0, 8.0]]) * units.dx, np.zeros((1, 3)),
+                             np.zeros((1, 3)), np.array([6.0 * units.dx]))
+    mass0 = solver.density_lu().sum()
+    steps = 10
+    solver.step(steps)
+    bias = (solver.density_lu().sum() - mass0) / (steps * nx * ny * nz * drho.mean())
+    assert abs(bias) < 2e-9
