@@ -72,11 +72,16 @@ def lattice_box(
     side platens go when the specimen is shortened by ``axial_strain`` at constant area
     (width x 1/(1 - strain)), with ``BEHIND_PLATEN_CELLS`` cells to spare behind each.
     The slab's lower z face is at z = 0 (the specimen's periodic box starts there).
+
+    The side platens' travel is rounded up to whole cells, so that the lattice nodes sit
+    at the same place in the specimen whatever ``axial_strain`` (the run's final strain)
+    is: with the travel as it came, the demo's grid moved by a fraction of a cell between
+    a run to 0.2% and one to 1%, and p' at 0.2% strain differed by 4.7%.
     """
     dx = config.fluid.dx
     x0, x1, y0, y1 = walls
     width = x1 - x0
-    spread = 0.5 * width * (1.0 / (1.0 - axial_strain) - 1.0)
+    spread = math.ceil(0.5 * width * (1.0 / (1.0 - axial_strain) - 1.0) / dx) * dx
     pad = BEHIND_PLATEN_CELLS * dx
     lo_x, hi_x = x0 - spread - pad, x1 + spread + pad
     lo_y, hi_y = y0 - pad, y1 + pad
