@@ -118,7 +118,8 @@ def main(argv=None) -> int:
         run["speedup"] = base["seconds_per_step"] / run["seconds_per_step"]
         run["efficiency"] = run["speedup"] * base["ranks"] / run["ranks"]
     report = {"config": str(args.config), "particles": config.specimen.n_particles,
-              "axial_strain": args.strain, "cpu_count": os.cpu_count(), "runs": runs}
+              "axial_strain": args.strain, "precision": config.fluid.precision,
+              "scheme": config.fluid.scheme, "cpu_count": os.cpu_count(), "runs": runs}
     if not args.json:
         print("ranks  s/step    steps/s  speed-up  lattice  halo    liggghts  mapping")
         for r in runs:

@@ -93,6 +93,7 @@ def test_bench_coupled_json_reports_both_rank_counts(tmp_path, capsys):
                           "--workdir", str(tmp_path)])
     report = json.loads(capsys.readouterr().out)
     assert code == 0
+    assert (report["precision"], report["scheme"]) == ("fp64", "aa")  # the demo config's
     assert [r["ranks"] for r in report["runs"]] == [1, 2]
     for run in report["runs"]:
         assert COUPLED_RUN_KEYS <= run.keys()
