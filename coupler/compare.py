@@ -1,9 +1,9 @@
 """DEM-CV against DEM-LBM on the same specimen (paper Figs. 5-10), one command.
 
 ``run_comparison`` runs the DEM-CV reference and the undrained DEM-LBM test at each
-compressibility (a result file already there is reused only when it was sheared from the
-specimen now in the output directory: its ``specimen_created`` is the specimen file's
-``created``), then draws side by side: the stress
+compressibility (a result file already there is reused only when it is complete, was sheared
+from the specimen now in the output directory, and with the configuration of now:
+:func:`reusable`), then draws side by side: the stress
 paths with a marker every 0.5 % strain (Figs. 5a, 6), the stress ratio (Figs. 5b, 7),
 the pore pressure (Fig. 10), and, at the last snapshot, the particle velocity
 fluctuations (Fig. 8) and particle stresses (Fig. 9) with the computed shear bands.
@@ -13,6 +13,7 @@ strain, normalised by DEM-CV's q there (the comparison of the paper's Fig. 5).
 
 from __future__ import annotations
 
+import json
 import sys
 import time
 from pathlib import Path
@@ -24,7 +25,7 @@ import numpy as np
 from coupler.biaxial import run_biaxial
 from coupler.config import Config
 from coupler.fluid import fluid_units
-from coupler.output import Result, read_result
+from coupler.output import Result, config_json, read_result
 from coupler.plots import (
     draw_particle_stress,
     draw_stress_path,
@@ -57,13 +58,13 @@ def run_comparison(config: Config, compressibilities=None) -> dict:
     betas = list(compressibilities or [fluid_units(config).beta])
     specimen = _root_attr(config.run.path / SPECIMEN_H5, "created")
     cv_path = config.run.path / "biaxial_cv.h5"
-    if not sheared_from(cv_path, specimen):
+    if not reusable(cv_path, specimen, config, CV_SECTIONS):
         run_biaxial(config, "cv")
     cv = read_result(cv_path)
     coupled = {}
     for beta in betas:
         path = result_path(config, beta)
-        if not sheared_from(path, specimen):
+        if not reusable(path, specimen, config, COUPLED_SECTIONS):
             run_undrained_biaxial(config, compressibility=beta)
         coupled[beta] = read_result(path)
     figures = draw_comparison(cv, coupled, config.run.path)
@@ -76,9 +77,40 @@ def run_comparison(config: Config, compressibilities=None) -> dict:
             "figures": [str(f) for f in figures], "wall_clock_s": time.perf_counter() - start}
 
 
-def sheared_from(path: Path, specimen_created: str) -> bool:
-    """Whether the result file ``path`` exists and was sheared from that specimen."""
-    return path.is_file() and _root_attr(path, "specimen_created") == specimen_created
+#: the configuration sections that shape a DEM-CV result, and a coupled one
+CV_SECTIONS = ("specimen", "material", "dem", "biaxial")
+COUPLED_SECTIONS = CV_SECTIONS + ("fluid", "coupling")
+
+
+#: ``[biaxial]`` keys that choose what a run writes, not what it computes
+_SAMPLING_KEYS = ("snapshot_strains", "sample_strain")
+
+
+def reusable(path: Path, specimen_created: str, config: Config, sections) -> bool:
+    """Whether the result file ``path`` can stand for a run of ``config`` now: it is complete
+    (it holds its summary, which a run writes last), it was sheared from that specimen (its
+    ``specimen_created`` is the specimen file's ``created``), and the configuration stored in
+    it has the same ``sections`` as ``config``, except that it may have run to a larger
+    ``axial_strain_final`` and sampled at other strains. A killed run, a re-prepared specimen
+    or a changed rate, fluid or material is run again, not compared."""
+    if not path.is_file():
+        return False
+    with h5py.File(path, "r") as h5:
+        if "summary" not in h5 or str(h5.attrs.get("specimen_created", "")) != specimen_created:
+            return False
+        stored = json.loads(str(h5.attrs.get("config", "{}")))
+    now = json.loads(config_json(config))
+    for name in sections:
+        then, wanted = dict(stored.get(name) or {}), dict(now[name])
+        if name == "biaxial":
+            for key in _SAMPLING_KEYS:
+                then.pop(key, None)
+                wanted.pop(key)
+            if then.pop("axial_strain_final", -1.0) < wanted.pop("axial_strain_final"):
+                return False
+        if then != wanted:
+            return False
+    return True
 
 
 def _root_attr(path: Path, name: str) -> str:
