@@ -13,7 +13,6 @@ strain, normalised by DEM-CV's q there (the comparison of the paper's Fig. 5).
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from pathlib import Path
@@ -25,7 +24,13 @@ import numpy as np
 from coupler.biaxial import run_biaxial
 from coupler.config import Config
 from coupler.fluid import fluid_units
-from coupler.output import Result, config_json, read_result
+from coupler.output import (
+    COUPLED_SECTIONS,
+    CV_SECTIONS,
+    Result,
+    config_differences,
+    read_result,
+)
 from coupler.plots import (
     draw_particle_stress,
     draw_stress_path,
@@ -77,40 +82,20 @@ def run_comparison(config: Config, compressibilities=None) -> dict:
             "figures": [str(f) for f in figures], "wall_clock_s": time.perf_counter() - start}
 
 
-#: the configuration sections that shape a DEM-CV result, and a coupled one
-CV_SECTIONS = ("specimen", "material", "dem", "biaxial")
-COUPLED_SECTIONS = CV_SECTIONS + ("fluid", "coupling")
-
-
-#: ``[biaxial]`` keys that choose what a run writes, not what it computes
-_SAMPLING_KEYS = ("snapshot_strains", "sample_strain")
-
-
 def reusable(path: Path, specimen_created: str, config: Config, sections) -> bool:
     """Whether the result file ``path`` can stand for a run of ``config`` now: it is complete
     (it holds its summary, which a run writes last), it was sheared from that specimen (its
-    ``specimen_created`` is the specimen file's ``created``), and the configuration stored in
-    it has the same ``sections`` as ``config``, except that it may have run to a larger
-    ``axial_strain_final`` and sampled at other strains. A killed run, a re-prepared specimen
-    or a changed rate, fluid or material is run again, not compared."""
+    ``specimen_created`` is the specimen file's ``created``), and it ran with the same
+    ``sections`` of the configuration (:func:`coupler.output.config_differences`: it may have
+    run further and sampled elsewhere). A killed run, a re-prepared specimen or a changed
+    rate, fluid or material is run again, not compared."""
     if not path.is_file():
         return False
     with h5py.File(path, "r") as h5:
         if "summary" not in h5 or str(h5.attrs.get("specimen_created", "")) != specimen_created:
             return False
-        stored = json.loads(str(h5.attrs.get("config", "{}")))
-    now = json.loads(config_json(config))
-    for name in sections:
-        then, wanted = dict(stored.get(name) or {}), dict(now[name])
-        if name == "biaxial":
-            for key in _SAMPLING_KEYS:
-                then.pop(key, None)
-                wanted.pop(key)
-            if then.pop("axial_strain_final", -1.0) < wanted.pop("axial_strain_final"):
-                return False
-        if then != wanted:
-            return False
-    return True
+        stored = str(h5.attrs.get("config", ""))
+    return not config_differences(stored, config, sections)
 
 
 def _root_attr(path: Path, name: str) -> str:

@@ -141,13 +141,6 @@ def open_coupled_run(config: Config, log_path: Path, *, compressibility: float |
     progress, lattice_state, platen_attrs = {}, None, None
     if checkpoint is not None:
         lattice_state, platen_attrs, progress = read_checkpoint(checkpoint)
-        saved = {np.dtype(np.float64): "fp64", np.dtype(np.float32): "fp32"}[
-            lattice_state["f"].dtype]
-        if saved != config.fluid.precision:
-            raise ConfigError(
-                f"[fluid] precision: the checkpoint in {checkpoint} holds {saved} "
-                f"populations, the configuration asks for {config.fluid.precision}; restart "
-                f"with precision = \"{saved}\"")
         walls = tuple(float(platen_attrs[f"{n}_position"]) for n in NAMES)
         packing = dataclasses.replace(packing, walls=walls)
         restart = checkpoint / DEM_FILE

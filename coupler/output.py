@@ -66,6 +66,34 @@ def config_json(config) -> str:
     return json.dumps(dataclasses.asdict(config), default=str)
 
 
+#: the configuration sections that shape a DEM-CV result, and a coupled one
+CV_SECTIONS = ("specimen", "material", "dem", "biaxial")
+COUPLED_SECTIONS = CV_SECTIONS + ("fluid", "coupling")
+#: ``[biaxial]`` keys that choose what a run writes, not what it computes
+_SAMPLING_KEYS = ("snapshot_strains", "sample_strain")
+
+
+def config_differences(stored: str, config, sections) -> list[str]:
+    """``[section] key`` of each setting of ``sections`` where ``config`` differs from
+    ``stored`` (a result file's ``config`` attribute, :func:`config_json`). Not counted:
+    where a run samples (``snapshot_strains``, ``sample_strain``), and an
+    ``axial_strain_final`` below the stored one (a longer run holds the shorter one)."""
+    then_all = json.loads(stored or "{}")
+    now_all = json.loads(config_json(config))
+    differ = []
+    for name in sections:
+        then, now = then_all.get(name) or {}, now_all[name]
+        for key in now:
+            if name == "biaxial" and key in _SAMPLING_KEYS:
+                continue
+            if name == "biaxial" and key == "axial_strain_final":
+                if then.get(key, -1.0) < now[key]:
+                    differ.append(f"[{name}] {key}")
+            elif then.get(key, object()) != now[key]:
+                differ.append(f"[{name}] {key}")
+    return differ
+
+
 class ResultFile:
     """An open HDF5 result file with the layout of this module's docstring.
 

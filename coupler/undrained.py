@@ -21,17 +21,24 @@ import sys
 import time
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from coupler.biaxial import Recorder
 from coupler.bvalue import RESULT_FILE as BVALUE_FILE
 from coupler.bvalue import bvalue_results
 from coupler.checkpoint import checkpoint_dir
-from coupler.config import Config
+from coupler.config import Config, ConfigError
 from coupler.coupled_run import CoupledRun, open_coupled_run
 from coupler.coupling import CoupledInstability
 from coupler.fluid import fluid_units
-from coupler.output import DiscardedResult, ResultFile, reopen_result
+from coupler.output import (
+    COUPLED_SECTIONS,
+    DiscardedResult,
+    ResultFile,
+    config_differences,
+    reopen_result,
+)
 from coupler.platens import NAMES
 from coupler.prepare import load_specimen
 from coupler.stress import platen_velocity_for, seepage_stress
@@ -102,6 +109,22 @@ def check_overlaps(run: CoupledRun, row: dict) -> None:
             "the fluid compressibility, or raise [material] normal_stiffness")
 
 
+def _check_restart(out: Path, config: Config) -> None:
+    """ConfigError unless ``config`` continues the run whose result file is ``out``: the same
+    settings of every section that shapes it (:func:`coupler.output.config_differences`;
+    where it samples may change, and it may stop earlier: its lattice was sized for the
+    final strain it was started with)."""
+    if not out.is_file():
+        return  # the checkpoint's own error follows
+    with h5py.File(out, "r") as h5:
+        stored = str(h5.attrs.get("config", ""))
+    differ = config_differences(stored, config, COUPLED_SECTIONS)
+    if differ:
+        raise ConfigError(
+            f"--restart: {out} was run with other settings of {', '.join(differ)}; restore "
+            "them to continue it, or run without --restart to start again")
+
+
 def run_undrained_biaxial(config: Config, restart: bool = False,
                           compressibility: float | None = None) -> dict:
     """Run (or continue, ``restart``) the coupled undrained biaxial test; return the summary.
@@ -112,6 +135,8 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
     beta = fluid_units(config, compressibility).beta
     out = result_path(config, beta)
     ckpt = checkpoint_dir(out)
+    if restart:
+        _check_restart(out, config)
     packing, _, specimen_attrs = load_specimen(config)
     sigma_c = float(specimen_attrs["confining_stress"])
     b = config.biaxial

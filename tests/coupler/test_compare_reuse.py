@@ -4,9 +4,9 @@ runs) and with the configuration of now (a changed rate or fluid is run again)."
 
 from __future__ import annotations
 
-from coupler.compare import COUPLED_SECTIONS, CV_SECTIONS, reusable
+from coupler.compare import reusable
 from coupler.config import config_from_dict
-from coupler.output import ResultFile, read_result
+from coupler.output import COUPLED_SECTIONS, CV_SECTIONS, ResultFile, read_result
 
 
 def _config(tmp_path, **sections):

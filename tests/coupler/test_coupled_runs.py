@@ -92,11 +92,14 @@ def test_fp32_lattice_gives_the_undrained_response_of_the_fp64_one(prepared, tmp
     for key in ("p_final", "q_final", "pore_pressure_final"):
         assert abs(runs["fp32"][key] - runs["fp64"][key]) < 1e-6 * sigma_c, key
     assert abs(runs["fp64"]["pore_pressure_final"]) > 0.01 * sigma_c
-    # a checkpoint continues only in its own precision
-    mixed = coupled_config(base, run={"output_dir": str(tmp_path / "fp64")},
-                           fluid={"precision": "fp32"}, biaxial={"axial_strain_final": 0.002})
-    with pytest.raises(ConfigError, match=r"\[fluid\] precision: the checkpoint .* holds fp64"):
-        run_undrained_biaxial(mixed, restart=True)
+    # a run continues only with its own settings: not in another precision, not further
+    # than its lattice was sized for
+    for changes in ({"fluid": {"precision": "fp32"}}, {"biaxial": {"axial_strain_final": 0.004}}):
+        mixed = coupled_config(base, **{"run": {"output_dir": str(tmp_path / "fp64")},
+                                        "biaxial": {"axial_strain_final": 0.002}, **changes})
+        key = next(iter(next(iter(changes.values()))))
+        with pytest.raises(ConfigError, match=rf"--restart: .* other settings of \[\w+\] {key}"):
+            run_undrained_biaxial(mixed, restart=True)
 
 
 def test_killed_and_restarted_coupled_run_matches_the_uninterrupted_one(prepared, tmp_path):
