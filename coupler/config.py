@@ -311,8 +311,17 @@ class FluidConfig:
     to 1% strain ends within 2.5e-6 of the fp64 run in p', q and the pore pressure, with
     the fluid mass between the platens kept to 3.9e-11 (``docs/lbm.md``, Precision)."""
 
+    grid_offset: tuple[float, ...] = (0.0, 0.0)
+    """Shift of the lattice nodes against the specimen, in cells along x and y, each in
+    [0, 1) (:func:`coupler.fluid.lattice_box`). At the paper's resolution the grid's place
+    within a cell changes a coupled run by several per cent (``docs/status.md``): runs at a
+    few offsets measure that spread; runs to be compared keep one offset."""
+
     def __post_init__(self):
         _positive("fluid", self, "viscosity", "density", "dx", "compressibility")
+        if len(self.grid_offset) != 2 or not all(0.0 <= v < 1.0 for v in self.grid_offset):
+            _fail("fluid", "grid_offset", list(self.grid_offset),
+                  "must be two shifts in cells (x, y), each in [0, 1)")
         if self.scheme not in FLUID_SCHEMES:
             _fail("fluid", "scheme", self.scheme, f"must be one of {', '.join(FLUID_SCHEMES)}")
         if self.precision not in FLUID_PRECISIONS:

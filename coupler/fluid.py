@@ -76,15 +76,17 @@ def lattice_box(
     The side platens' travel is rounded up to whole cells, so that the lattice nodes sit
     at the same place in the specimen whatever ``axial_strain`` (the run's final strain)
     is: with the travel as it came, the demo's grid moved by a fraction of a cell between
-    a run to 0.2% and one to 1%, and p' at 0.2% strain differed by 4.7%.
+    a run to 0.2% and one to 1%, and p' at 0.2% strain differed by 4.7%. The nodes are
+    then shifted by ``[fluid] grid_offset`` cells.
     """
     dx = config.fluid.dx
     x0, x1, y0, y1 = walls
     width = x1 - x0
     spread = math.ceil(0.5 * width * (1.0 / (1.0 - axial_strain) - 1.0) / dx) * dx
     pad = BEHIND_PLATEN_CELLS * dx
-    lo_x, hi_x = x0 - spread - pad, x1 + spread + pad
-    lo_y, hi_y = y0 - pad, y1 + pad
+    shift_x, shift_y = (s * dx for s in config.fluid.grid_offset)
+    lo_x, hi_x = x0 - spread - pad - shift_x, x1 + spread + pad
+    lo_y, hi_y = y0 - pad - shift_y, y1 + pad
     nx = math.ceil((hi_x - lo_x) / dx)
     ny = math.ceil((hi_y - lo_y) / dx)
     return (nx, ny, slab_cells(config)), (lo_x, lo_y, 0.0)

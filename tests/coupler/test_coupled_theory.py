@@ -66,22 +66,25 @@ def test_lattice_fluid_fraction_counts_cells_by_their_density_change():
     assert lattice_fluid_fraction(before, after, solid) == pytest.approx(0.75)
 
 
+@pytest.mark.parametrize("offset", [(0.0, 0.0), (0.25, 0.7)])
 @pytest.mark.parametrize("axial_strain", [0.0, 0.002, 0.01, 0.1234])
-def test_lattice_nodes_sit_at_the_same_place_in_the_specimen_for_any_final_strain(axial_strain):
-    # a whole number of cells from the left platen to the lattice's lower corner, and room
-    # for the side platens' travel at constant area: x1 - x0 grows to width / (1 - strain)
+def test_lattice_nodes_sit_at_the_same_place_in_the_specimen_for_any_final_strain(
+        axial_strain, offset):
+    # a whole number of cells plus [fluid] grid_offset from the left platen to the lattice's
+    # lower corner, and room for the side platens' travel at constant area: x1 - x0 grows
+    # to width / (1 - strain)
     from coupler.config import config_from_dict
     from coupler.fluid import BEHIND_PLATEN_CELLS, lattice_box
 
-    config = config_from_dict({})
+    config = config_from_dict({"fluid": {"grid_offset": list(offset)}})
     dx = config.fluid.dx
     walls = (0.37e-6, 10.51e-6, 0.12e-6, 11.03e-6)
     (nx, ny, nz), (ox, oy, oz) = lattice_box(config, walls, axial_strain)
-    cells_left = (walls[0] - ox) / dx
+    cells_left = (walls[0] - ox) / dx - offset[0]
     assert cells_left == pytest.approx(round(cells_left), abs=1e-6)
-    assert (walls[2] - oy) / dx == pytest.approx(BEHIND_PLATEN_CELLS, abs=1e-6)
+    assert (walls[2] - oy) / dx == pytest.approx(BEHIND_PLATEN_CELLS + offset[1], abs=1e-6)
     spread = 0.5 * (walls[1] - walls[0]) * (1.0 / (1.0 - axial_strain) - 1.0)
     assert ox <= walls[0] - spread - BEHIND_PLATEN_CELLS * dx + 1e-6 * dx
     assert ox + nx * dx >= walls[1] + spread + BEHIND_PLATEN_CELLS * dx - 1e-6 * dx
     assert cells_left < BEHIND_PLATEN_CELLS + spread / dx + 1.0 + 1e-6
-    assert oz == 0.0 and ny * dx >= walls[3] - walls[2]
+    assert oz == 0.0 and oy + ny * dx >= walls[3] + BEHIND_PLATEN_CELLS * dx - 1e-6 * dx

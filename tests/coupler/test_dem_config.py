@@ -34,6 +34,8 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
         ({"fluid": {"tau": 1.0, "compressibility": 1e-6}}, "[fluid] tau"),
         ({"fluid": {"tau": 0.4}}, "[fluid] tau"),
         ({"fluid": {"precision": "fp16"}}, "[fluid] precision = 'fp16': must be one of fp64, fp32"),
+        ({"fluid": {"grid_offset": [1.0, 0.0]}}, "[fluid] grid_offset = [1.0, 0.0]: must be two"),
+        ({"fluid": {"grid_offset": [0.5]}}, "[fluid] grid_offset"),
         ({"coupling": {"bvalue_compressibilities": [-1e-6]}},
          "[coupling] bvalue_compressibilities"),
         ({"specimens": {}}, "did you mean [specimen]"),
