@@ -255,7 +255,7 @@ def map_spheres(centres, radii, periodic, eps, ids):
     Parallel over blocks of rows (each row written by one block only: no races). Each z
     plane is cut into enough blocks for 8 per thread, at most one per 16 rows, so that they
     balance over the threads when a few central planes hold most of the spheres' cells (the
-    paper's 13 planes on 2 threads: 47-48 ms against 51-52 ms with one block per plane).
+    paper's 13 planes on 2 threads: 46-48 ms against 50-52 ms with one block per plane).
     Each cell meets the spheres in the same order in any split, so the result does not
     depend on the thread count.
     """
