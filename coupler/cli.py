@@ -215,7 +215,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("biaxial", help="biaxial test: DEM-CV, drained, or coupled undrained")
     p.add_argument("config")
     p.add_argument("--mode", choices=["cv", "drained", "coupled"], required=True)
-    p.add_argument("--restart", action="store_true", help="continue from the last checkpoint")
+    p.add_argument("--restart", action="store_true",
+                   help="continue a coupled run from its last checkpoint, with its settings")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_biaxial)
 
@@ -258,6 +259,11 @@ def main(argv: list[str] | None = None) -> int:
     from lbm.errors import LatticeInstability
 
     args = build_parser().parse_args(argv)
+    if args.command == "biaxial" and args.restart and args.mode != "coupled":
+        print(f"demlbm biaxial: --restart continues a coupled run from its checkpoint; a "
+              f"'{args.mode}' run has none and starts again from the specimen: run it without "
+              "--restart", file=sys.stderr)
+        return 2
     ranks = int(os.environ.get("OMPI_COMM_WORLD_SIZE", os.environ.get("PMI_SIZE", "1")))
     parallel = args.command == "biaxial" and args.mode == "coupled"
     if ranks > 1 and args.command in _SERIAL_ONLY and not parallel:

@@ -34,6 +34,14 @@ def test_missing_specimen_tells_to_run_prepare(tmp_path, capsys):
     assert "demlbm prepare" in capsys.readouterr().err
 
 
+def test_restart_of_a_run_without_checkpoints_is_refused(capsys):
+    # DEM-CV and drained runs write no checkpoint: --restart would start them again and
+    # overwrite their result, so it is refused before anything runs
+    for mode in ("cv", "drained"):
+        assert main(["biaxial", "examples/demo.toml", "--mode", mode, "--restart"]) == 2
+        assert "--restart continues a coupled run" in capsys.readouterr().err
+
+
 def test_serial_experiments_refuse_to_run_on_several_mpi_ranks(monkeypatch, capsys):
     monkeypatch.setenv("OMPI_COMM_WORLD_SIZE", "2")
     for argv in (["biaxial", "examples/demo.toml", "--mode", "cv"],
