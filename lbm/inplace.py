@@ -9,7 +9,7 @@ rebuilds that array from the stored state, :meth:`InPlacePopulations.assign` sto
 
 import numpy as np
 
-from lbm.inplace_walls import in_plane_offsets, inplace_wall_step, perimeter_densities
+from lbm.inplace_walls import inplace_wall_step, perimeter_densities, perimeter_links
 from lbm.kernels.inplace import direction_stride, inplace_step
 from lbm.kernels.stores import full_on_line
 from lbm.lattice import OPP, E, Q
@@ -92,15 +92,15 @@ class InPlacePopulations:
             if self._rho_perimeter is None:
                 self._rho_perimeter = np.ones(self.shape)
             cells = perimeter_cells(rect, xwall, window)
-            offsets = in_plane_offsets(cells, ny, nx)
-            perimeter_densities(self.buf, self.stride, nz, ny, nx, self.streamed, cells,
-                                offsets, self._rho_perimeter)
+            slots, walled = perimeter_links(cells, ny, nx, self.stride, rect, xwall)
+            perimeter_densities(self.buf, nz, ny, nx, self.streamed, cells, slots,
+                                self._rho_perimeter)
         inplace_step(self.buf, self.stride, nz, ny, nx, odd, tau, omega_m, len(centres) > 0,
                      eps, ids, centres, vels, omegas, period, bulk, acc, stats)
         if platens is not None:
-            inplace_wall_step(self.buf, self.stride, nz, ny, nx, odd, self._rho_perimeter,
-                              cells, offsets, rect, xwall, vw, tau, omega_m, eps, ids, centres,
-                              vels, omegas, period, acc, wacc)
+            inplace_wall_step(self.buf, nz, ny, nx, odd, self._rho_perimeter, cells, slots,
+                              walled, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels,
+                              omegas, period, acc, wacc)
         self.streamed = not self.streamed
 
     def view(self):

@@ -32,8 +32,7 @@ PREFETCH_AHEAD = 8
 @njit(cache=True)
 def in_plane_offsets(cells, ny, nx):
     """``(n, Q)`` int64: ``y * nx + x`` of the cell ``+ e_q`` of each cell ``(y, x)`` of
-    ``cells``, periodic in y and x; with the plane (periodic in z) it gives the index of every
-    slot a perimeter cell reads or writes (:func:`_slot`)."""
+    ``cells``, periodic in y and x (the in-plane part of :func:`perimeter_links`)."""
     n = len(cells)
     offsets = np.empty((n, Q), np.int64)
     for k in range(n):
@@ -46,59 +45,84 @@ def in_plane_offsets(cells, ny, nx):
     return offsets
 
 
-@njit(inline="always")
-def _slot(r, s, z, k, offsets, nz, ny, nx, stride):
-    """Index in the buffer of direction ``r`` at the cell ``+ e_s`` of perimeter cell ``k`` in
-    plane ``z``. A cell's own ``C_q`` sits in direction ``q`` at the cell ``+ e_q`` when the
-    buffer is streamed, else in direction ``-q`` at the cell (:mod:`lbm.kernels.inplace`)."""
-    zs = z + E[s, 2]
-    zs = nz - 1 if zs < 0 else (0 if zs == nz else zs)
-    return r * stride + zs * (ny * nx) + offsets[k, s]
+@njit(cache=True)
+def perimeter_links(cells, ny, nx, stride, rect, xwall):
+    """The link table of the perimeter cells ``cells`` for one step, the same in every z
+    plane (so the planes' loops only add the plane, :func:`_plane_bases`):
+
+    * ``slots`` (n, 2, Q) int64: the in-plane part of the two slots of link ``q`` of cell
+      ``k``: ``[0]`` direction ``q`` at the cell, ``[1]`` direction ``-q`` at the cell
+      ``+ e_-q`` (in the plane ``z - e_q,z``). Over all ``q`` they are every slot the cell
+      reads or writes in either layout (:func:`_update_plane`, :func:`_own_slot`);
+    * ``walled`` (n, Q) bool: whether the link comes through a platen
+      (:func:`lbm.walls.bounce_back_link`); the others pull from their fluid neighbour.
+
+    Built once per step (the platens move): on 130x130x13 the pass took 0.87-0.91 of its
+    time with the slots worked out per link and plane (bit-identical populations and books).
+    """
+    offsets = in_plane_offsets(cells, ny, nx)
+    n = len(cells)
+    i0, i1, j0, j1 = rect[0], rect[1], rect[2], rect[3]
+    slots = np.empty((n, 2, Q), np.int64)
+    walled = np.empty((n, Q), np.bool_)
+    for k in range(n):
+        y, x = cells[k, 0], cells[k, 1]
+        for q in range(Q):
+            o = OPP[q]
+            slots[k, 0, q] = q * stride + offsets[k, 0]
+            slots[k, 1, q] = o * stride + offsets[k, o]
+            xs, ys = x - E[q, 0], y - E[q, 1]
+            walled[k, q] = (xwall and (xs < i0 or xs > i1)) or ys < j0 or ys > j1
+    return slots, walled
 
 
 @njit(inline="always")
-def _own_slot(q, streamed, z, k, offsets, nz, ny, nx, stride):
-    """Index of perimeter cell ``k``'s own ``C_q`` (see :func:`_slot`)."""
+def _plane_bases(z, nz, ny, nx):
+    """Index of the first cell of planes ``z - 1``, ``z``, ``z + 1`` (periodic in z): plane
+    ``z + dz`` is ``[1 + dz]``."""
+    plane = ny * nx
+    below = nz - 1 if z == 0 else z - 1
+    above = 0 if z == nz - 1 else z + 1
+    return below * plane, z * plane, above * plane
+
+
+@njit(inline="always")
+def _own_slot(slots, k, q, streamed, bases):
+    """Index of perimeter cell ``k``'s own ``C_q``: direction ``q`` at the cell ``+ e_q`` when
+    the buffer is streamed, else direction ``-q`` at the cell (:mod:`lbm.kernels.inplace`)."""
+    o = OPP[q]
     if streamed:
-        return _slot(q, q, z, k, offsets, nz, ny, nx, stride)
-    return _slot(OPP[q], 0, z, k, offsets, nz, ny, nx, stride)
-
-
-@njit(inline="always")
-def _prefetch_cell(buf, stride, nz, ny, nx, z, k, offsets):
-    """Prefetch every slot perimeter cell ``k`` reads or writes in a step (either layout):
-    each direction ``q`` at the cell and at the cell ``+ e_q``."""
-    for q in range(Q):
-        prefetch(buf, _slot(q, 0, z, k, offsets, nz, ny, nx, stride))
-        prefetch(buf, _slot(q, q, z, k, offsets, nz, ny, nx, stride))
+        return slots[k, 1, o] + bases[1 + E[q, 2]]
+    return slots[k, 0, o] + bases[1]
 
 
 @njit(cache=True, _nrt=False)
-def _plane_densities(buf, stride, nz, ny, nx, streamed, z, cells, offsets, rho):
+def _plane_densities(buf, streamed, z, nz, ny, nx, cells, slots, rho):
     """``rho[z, y, x]``: density of the own populations of each cell ``(y, x)`` of ``cells``
     in plane ``z``."""
     n = len(cells)
+    bases = _plane_bases(z, nz, ny, nx)
     for k in range(n):
         ka = min(k + PREFETCH_AHEAD, n - 1)
         d = 1.0
         for q in range(Q):
-            prefetch(buf, _own_slot(q, streamed, z, ka, offsets, nz, ny, nx, stride))
-            d += buf[_own_slot(q, streamed, z, k, offsets, nz, ny, nx, stride)]
+            prefetch(buf, _own_slot(slots, ka, q, streamed, bases))
+            d += buf[_own_slot(slots, k, q, streamed, bases)]
         rho[z, cells[k, 0], cells[k, 1]] = d
 
 
 @njit(parallel=True, cache=True)
-def perimeter_densities(buf, stride, nz, ny, nx, streamed, cells, offsets, rho):
+def perimeter_densities(buf, nz, ny, nx, streamed, cells, slots, rho):
     """``rho[z, y, x]`` = density of every perimeter cell (``cells`` from
-    :func:`lbm.walls.perimeter_cells`, ``offsets`` from :func:`in_plane_offsets`) before a
+    :func:`lbm.walls.perimeter_cells`, ``slots`` from :func:`perimeter_links`) before a
     step."""
     for c in prange(nz):
         # numba may type a prange index unsigned; z - 1 must stay an integer
-        _plane_densities(buf, stride, nz, ny, nx, streamed, np.int64(c), cells, offsets, rho)
+        _plane_densities(buf, streamed, np.int64(c), nz, ny, nx, cells, slots, rho)
 
 
 @njit(cache=True, fastmath=FASTMATH, _nrt=False)
-def _update_plane(buf, stride, nz, ny, nx, odd, rho, z, cells, offsets, rect, xwall, vw, tau,
+def _update_plane(buf, odd, rho, z, nz, ny, nx, cells, slots, walled, rect, xwall, vw, tau,
                   omega_m, eps, ids, centres, vels, omegas, period, pulled, mom, sol, out, acc,
                   chunk, wacc):
     """The perimeter cells ``cells`` of plane ``z``: gather with bounce-back, collide
@@ -107,17 +131,20 @@ def _update_plane(buf, stride, nz, ny, nx, odd, rho, z, cells, offsets, rect, xw
     is race-free. Compiled without reference counting, as :func:`lbm.walls.wall_step`'s
     plane function (see there).
 
-    Slots (:func:`_slot`, ``-q`` the direction opposite ``q``): the incoming ``q`` is
-    ``C_q`` of the neighbour ``x - e_q``, which in an odd step sits in direction ``-q`` at
-    ``x - e_q = x + e_-q`` and in an even one in direction ``q`` at the cell; through a wall it
-    is the cell's own outgoing ``-q``, in direction ``q`` at the cell (odd) or ``-q`` at
-    ``x + e_-q`` (even). The collided ``q`` goes where the next step reads it: direction ``q``
-    at ``x + e_q`` (odd) or ``-q`` at the cell (even)."""
+    Slots (``slots`` of :func:`perimeter_links`, ``-q`` the direction opposite ``q``): the
+    incoming ``q`` is ``C_q`` of the neighbour ``x - e_q``, which in an odd step sits in
+    direction ``-q`` at ``x - e_q = x + e_-q`` and in an even one in direction ``q`` at the
+    cell; through a wall it is the cell's own outgoing ``-q``, in direction ``q`` at the cell
+    (odd) or ``-q`` at ``x + e_-q`` (even). The collided ``q`` goes where the next step reads
+    it (:func:`_own_slot` of the flipped layout)."""
     n = len(cells)
+    bases = _plane_bases(z, nz, ny, nx)
     for k in range(n):
         if k + PREFETCH_AHEAD < n:
             ka = k + PREFETCH_AHEAD
-            _prefetch_cell(buf, stride, nz, ny, nx, z, ka, offsets)
+            for q in range(Q):
+                prefetch(buf, slots[ka, 0, q] + bases[1])
+                prefetch(buf, slots[ka, 1, q] + bases[1 - E[q, 2]])
             for s in range(2):   # the particle slots of the cell, read by solid_row
                 e = ((s * eps.shape[1] + z) * eps.shape[2] + cells[ka, 0]) * eps.shape[3] \
                     + cells[ka, 1]
@@ -125,28 +152,30 @@ def _update_plane(buf, stride, nz, ny, nx, odd, rho, z, cells, offsets, rect, xw
                 prefetch(ids, e)
         y, x = cells[k, 0], cells[k, 1]
         for q in range(Q):
-            o = OPP[q]
-            at_cell = _slot(q, 0, z, k, offsets, nz, ny, nx, stride)
-            across = _slot(o, o, z, k, offsets, nz, ny, nx, stride)
+            at_cell = slots[k, 0, q] + bases[1]
+            across = slots[k, 1, q] + bases[1 - E[q, 2]]
             src, own = (across, at_cell) if odd else (at_cell, across)
-            pulled[q, k] = bounce_back_link(q, buf[src], buf[own], rho[z, y, x], y, x, rect,
-                                            xwall, vw, wacc)
+            if walled[k, q]:
+                pulled[q, k] = bounce_back_link(q, buf[src], buf[own], rho[z, y, x], y, x,
+                                                rect, xwall, vw, wacc)
+            else:
+                pulled[q, k] = buf[src]
         pore_pressure_books(eps, z, y, x, rect, xwall, rho[z, y, x], wacc)
     collide_gathered_row(pulled, z, cells, n, tau, omega_m, eps, ids, centres, vels, omegas,
                          period, mom, sol, acc, chunk, out)
     for k in range(n):
-        for q in range(Q):   # where the next step reads it: the layout flips
-            buf[_own_slot(q, odd, z, k, offsets, nz, ny, nx, stride)] = out[q, k]
+        for q in range(Q):
+            buf[_own_slot(slots, k, q, odd, bases)] = out[q, k]
 
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
-def inplace_wall_step(buf, stride, nz, ny, nx, odd, rho, cells, offsets, rect, xwall, vw, tau,
+def inplace_wall_step(buf, nz, ny, nx, odd, rho, cells, slots, walled, rect, xwall, vw, tau,
                       omega_m, eps, ids, centres, vels, omegas, period, acc, wacc):
-    """Update the perimeter cells ``cells`` of the fluid rectangle ``rect`` (with their
-    ``offsets``, as for :func:`perimeter_densities`) in an odd or even in-place step (after
-    :func:`lbm.kernels.inplace.inplace_step` on the interior, with the same ``acc`` chunks).
-    ``rho`` from :func:`perimeter_densities` before the step; ``wacc`` (nz, 4, 6) out, and the
-    other parameters, as in :func:`lbm.walls.wall_step`."""
+    """Update the perimeter cells ``cells`` of the fluid rectangle ``rect`` (with their link
+    table ``slots``, ``walled`` of :func:`perimeter_links`) in an odd or even in-place step
+    (after :func:`lbm.kernels.inplace.inplace_step` on the interior, with the same ``acc``
+    chunks). ``rho`` from :func:`perimeter_densities` before the step; ``wacc`` (nz, 4, 6)
+    out, and the other parameters, as in :func:`lbm.walls.wall_step`."""
     n = len(cells)
     wacc[:] = 0.0
     nchunk = acc.shape[0]
@@ -156,6 +185,6 @@ def inplace_wall_step(buf, stride, nz, ny, nx, odd, rho, cells, offsets, rect, x
         sol = np.empty((9, n))
         out = np.empty((Q, n), buf.dtype)
         for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
-            _update_plane(buf, stride, nz, ny, nx, odd, rho, z, cells, offsets, rect, xwall, vw,
+            _update_plane(buf, odd, rho, z, nz, ny, nx, cells, slots, walled, rect, xwall, vw,
                           tau, omega_m, eps, ids, centres, vels, omegas, period, pulled, mom,
                           sol, out, acc, c, wacc[z])

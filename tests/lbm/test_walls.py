@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from lbm.inplace_walls import in_plane_offsets
-from lbm.lattice import E
+from lbm.inplace_walls import in_plane_offsets, perimeter_links
+from lbm.lattice import OPP, E
 from lbm.solver import FluidSolver, PlatenState
 from lbm.units import UnitConverter
 from lbm.validation import run_compression, run_couette, run_poiseuille
@@ -128,3 +128,22 @@ def test_in_plane_offsets_are_the_periodic_neighbours_of_each_cell():
     for k, (y, x) in enumerate(cells):
         for q, e in enumerate(E):
             assert offsets[k, q] == ((y + e[1]) % ny) * nx + (x + e[0]) % nx
+
+
+@pytest.mark.parametrize("xwall", [True, False])
+def test_perimeter_links_are_the_slots_and_platen_links_of_each_cell(xwall):
+    # pure logic against the definition: slot [0] is direction q at the cell, [1] direction
+    # -q at the cell + e_-q (in-plane part; periodic in y and x); a link is walled when its
+    # source x - e_q lies beyond a platen of the rectangle
+    ny, nx, stride = 9, 8, 1000
+    rect = np.array([2, 6, 1, 7]) if xwall else np.array([0, nx - 1, 1, 7])
+    cells = perimeter_cells(rect, xwall, np.array([0, nx, 0, ny]))
+    slots, walled = perimeter_links(cells, ny, nx, stride, rect, xwall)
+    for k, (y, x) in enumerate(cells):
+        for q, e in enumerate(E):
+            o = OPP[q]
+            assert slots[k, 0, q] == q * stride + y * nx + x
+            assert slots[k, 1, q] == o * stride + ((y - e[1]) % ny) * nx + (x - e[0]) % nx
+            xs, ys = x - e[0], y - e[1]
+            beyond = (xwall and not rect[0] <= xs <= rect[1]) or not rect[2] <= ys <= rect[3]
+            assert walled[k, q] == beyond
