@@ -57,8 +57,9 @@ def perimeter_links(cells, ny, nx, stride, rect, xwall):
     * ``walled`` (n, Q) bool: whether the link comes through a platen
       (:func:`lbm.walls.bounce_back_link`); the others pull from their fluid neighbour.
 
-    Built once per step (the platens move): on 130x130x13 the pass took 0.87-0.91 of its
-    time with the slots worked out per link and plane (bit-identical populations and books).
+    Built once per step (the platens move). On 130x130x13 and 60x60x13 the pass takes 0.87-0.91
+    of the time it took with the slots worked out per link and plane (bit-identical
+    populations and books).
     """
     offsets = in_plane_offsets(cells, ny, nx)
     n = len(cells)
