@@ -22,7 +22,8 @@ runs :class:`lbm.solver.FluidSolver` alongside and compares:
   particles as given).
 
 ``--scheme aa`` runs both solvers in place (y blocks only; with ``--steps`` odd at half
-time, e.g. 202, the checkpoint falls after an odd step).
+time, e.g. 202, the checkpoint falls after an odd step); ``--precision fp32`` stores both in
+float32 (the coupled runs' ``[fluid] precision``), under the same checks.
 
 Rank 0 prints one JSON line ``{"ok": ..., "cases": [...]}``; every rank exits 1 on failure.
 """
@@ -103,10 +104,10 @@ def rel(a, b):
     return float(np.abs(np.asarray(a) - np.asarray(b)).max() / np.abs(b).max())
 
 
-def run_case(comm, dims, steps, scheme):
+def run_case(comm, dims, steps, scheme, precision):
     rank = comm.Get_rank()
     par = ParallelFluid(SHAPE, UNITS, comm=comm, dims=dims, walls=True, check_every=20,
-                        scheme=scheme)
+                        scheme=scheme, precision=precision)
     start(par)
     advance(par, 0, steps // 2)
     ckpt = par.state()
@@ -117,7 +118,7 @@ def run_case(comm, dims, steps, scheme):
 
     # restart from the decomposed checkpoint on a fresh decomposed lattice
     again = ParallelFluid(SHAPE, UNITS, comm=comm, dims=dims, walls=True, check_every=20,
-                          scheme=scheme)
+                          scheme=scheme, precision=precision)
     again.load_state(comm.bcast(ckpt, root=0))
     advance(again, steps // 2, steps)
     f_again = again.gather_populations()
@@ -126,7 +127,7 @@ def run_case(comm, dims, steps, scheme):
     ser_state = None
     out = None
     if rank == 0:
-        ser = FluidSolver(SHAPE, UNITS, walls=True, scheme=scheme)
+        ser = FluidSolver(SHAPE, UNITS, walls=True, scheme=scheme, precision=precision)
         f_ser = None
         start(ser)
         advance(ser, 0, steps // 2)
@@ -137,14 +138,14 @@ def run_case(comm, dims, steps, scheme):
         s_fforce = ser._particle_force
         f_ser = ser.state()["f"]
         # the decomposed checkpoint continued serially
-        ser_again = FluidSolver(SHAPE, UNITS, walls=True, scheme=scheme)
+        ser_again = FluidSolver(SHAPE, UNITS, walls=True, scheme=scheme, precision=precision)
         ser_again.load_state(ckpt)
         advance(ser_again, steps // 2, steps)
         f_ser_again = ser_again.state()["f"]
         diff = np.abs(f_par - f_ser)
         scale = np.abs(f_ser).max()
         out = {"dims": list(par.dims), "ranks": comm.Get_size(), "steps": steps,
-               "scheme": scheme,
+               "scheme": scheme, "precision": precision,
                "rect_final": rect.tolist(), "rect_serial": ser._rect.tolist(),
                "rect_start": [int(v) for v in np.array(
                    [np.floor(PLATENS_LU[0]) + 1, np.ceil(PLATENS_LU[1]) - 1,
@@ -165,7 +166,7 @@ def run_case(comm, dims, steps, scheme):
                "restart_mass_rel_diff": abs(mass_again - mass) / mass}
     # the serial checkpoint continued on the decomposed lattice
     from_serial = ParallelFluid(SHAPE, UNITS, comm=comm, dims=dims, walls=True,
-                                check_every=20, scheme=scheme)
+                                check_every=20, scheme=scheme, precision=precision)
     from_serial.load_state(comm.bcast(ser_state, root=0))
     advance(from_serial, steps // 2, steps)
     f_from_serial = from_serial.gather_populations()
@@ -197,11 +198,14 @@ def main(argv=None):
     p.add_argument("--dims", default=None, help="comma list of PXxPY (default: y only)")
     p.add_argument("--scheme", default="pull", choices=("pull", "aa"),
                    help="lattice storage of both the decomposed and the serial solver")
+    p.add_argument("--precision", default="fp64", choices=("fp64", "fp32"),
+                   help="population type of both solvers")
     args = p.parse_args(argv)
     comm = MPI.COMM_WORLD
     all_dims = ([tuple(int(v) for v in d.split("x")) for d in args.dims.split(",")]
                 if args.dims else [None])
-    results = [run_case(comm, dims, args.steps, args.scheme) for dims in all_dims]
+    results = [run_case(comm, dims, args.steps, args.scheme, args.precision)
+               for dims in all_dims]
     ok = True
     if comm.Get_rank() == 0:
         ok = all(r["ok"] for r in results)

@@ -17,6 +17,7 @@ and sliding across block faces, re-placed every 10 steps, five spheres; see its 
 populations bit-identical along y (1e-13 of the largest with x cut), fluid mass (strip books
 summed over ranks) and pore pressure within 1e-13 relative, platen and particle forces within
 1e-12 of the largest; a decomposed checkpoint (and a serial one) continues bit-identically.
+In place the same holds in fp32 (the coupled runs' ``[fluid] precision``).
 
 Timing (warm numba cache, loaded 2-core machine): about 8 s for 2 ranks, 15-20 s for 4.
 """
@@ -120,6 +121,15 @@ def test_in_place_platens_on_two_and_four_ranks_are_bit_identical_to_serial():
         assert case["dims"] == [1, ranks] and case["rect_final"] != case["rect_start"]
         assert case["populations_bitwise_equal"] and case["restart_bitwise_equal"], case
         assert case["serial_restart_max_abs_diff"] == 0.0, case
+
+
+def test_in_place_fp32_platens_on_two_ranks_are_bit_identical_to_serial():
+    """The coupled runs' ``[fluid] precision = "fp32"`` on MPI: the same checks in float32."""
+    (case,) = _launch(2, "--scheme", "aa", "--precision", "fp32", "--steps", "202",
+                      script=WALLS_SCRIPT)["cases"]
+    assert case["precision"] == "fp32" and case["rect_final"] != case["rect_start"]
+    assert case["populations_bitwise_equal"] and case["restart_bitwise_equal"], case
+    assert case["serial_restart_max_abs_diff"] == 0.0, case
 
 
 def test_in_place_fluid_and_spheres_on_two_ranks_are_bit_identical_to_serial():
