@@ -20,7 +20,7 @@ from numba import njit, prange
 from lbm.kernels import FASTMATH
 from lbm.kernels.intrinsics import prefetch
 from lbm.lattice import OPP, E, Q
-from lbm.walls import bounce_back_link, collide_gathered_row, pore_pressure_books
+from lbm.walls import bounce_back_link, collide_gathered_row, link_platens, pore_pressure_books
 
 #: cells of the perimeter list ahead of the one being gathered whose lines are prefetched.
 #: The cells next to an x platen lie a row apart (15 direction arrays, two lines each), so the
@@ -55,7 +55,7 @@ def perimeter_links(cells, ny, nx, stride, rect, xwall):
       ``+ e_-q`` (in the plane ``z - e_q,z``). Over all ``q`` they are every slot the cell
       reads or writes in either layout (:func:`_update_plane`, :func:`_own_slot`);
     * ``walled`` (n, Q) bool: whether the link comes through a platen
-      (:func:`lbm.walls.bounce_back_link`); the others pull from their fluid neighbour.
+      (:func:`lbm.walls.link_platens`); the others pull from their fluid neighbour.
 
     Built once per step (the platens move). On 130x130x13 and 60x60x13 the pass takes 0.87-0.91
     of the time it took with the slots worked out per link and plane (bit-identical
@@ -63,17 +63,15 @@ def perimeter_links(cells, ny, nx, stride, rect, xwall):
     """
     offsets = in_plane_offsets(cells, ny, nx)
     n = len(cells)
-    i0, i1, j0, j1 = rect[0], rect[1], rect[2], rect[3]
     slots = np.empty((n, 2, Q), np.int64)
     walled = np.empty((n, Q), np.bool_)
     for k in range(n):
-        y, x = cells[k, 0], cells[k, 1]
         for q in range(Q):
             o = OPP[q]
             slots[k, 0, q] = q * stride + offsets[k, 0]
             slots[k, 1, q] = o * stride + offsets[k, o]
-            xs, ys = x - E[q, 0], y - E[q, 1]
-            walled[k, q] = (xwall and (xs < i0 or xs > i1)) or ys < j0 or ys > j1
+            wx, wy = link_platens(q, cells[k, 0], cells[k, 1], rect, xwall)
+            walled[k, q] = wx >= 0 or wy >= 0
     return slots, walled
 
 

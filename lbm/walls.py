@@ -139,12 +139,10 @@ def _gather_cell_walls(f, z, y, x, k, rect, xwall, vw, eps, buf, wacc):
     pore_pressure_books(eps, z, y, x, rect, xwall, rho_w, wacc)
 
 
-@njit(inline="always", fastmath=FASTMATH)
-def bounce_back_link(q, pulled, reflected, rho_w, y, x, rect, xwall, vw, wacc):
-    """Incoming population ``q`` of fluid cell ``(y, x)``: ``pulled`` (``f*_q`` of the
-    neighbour ``x - e_q``) if that neighbour is fluid, else moving-wall bounce-back from
-    ``reflected`` (``f*_-q`` of the cell itself), booking the mass and momentum given to the
-    platen(s) in ``wacc`` (see :func:`_gather_cell_walls`)."""
+@njit(inline="always")
+def link_platens(q, y, x, rect, xwall):
+    """``(wx, wy)``: the x platen (0, 1) and the y platen (2, 3) that link ``q`` of fluid
+    cell ``(y, x)`` comes through, -1 where none; its source ``x - e_q`` lies beyond them."""
     i0, i1, j0, j1 = rect[0], rect[1], rect[2], rect[3]
     xs = x - E[q, 0]
     ys = y - E[q, 1]
@@ -152,6 +150,16 @@ def bounce_back_link(q, pulled, reflected, rho_w, y, x, rect, xwall, vw, wacc):
     if xwall:
         wx = 0 if xs < i0 else (1 if xs > i1 else -1)
     wy = 2 if ys < j0 else (3 if ys > j1 else -1)
+    return wx, wy
+
+
+@njit(inline="always", fastmath=FASTMATH)
+def bounce_back_link(q, pulled, reflected, rho_w, y, x, rect, xwall, vw, wacc):
+    """Incoming population ``q`` of fluid cell ``(y, x)``: ``pulled`` (``f*_q`` of the
+    neighbour ``x - e_q``) if that neighbour is fluid, else moving-wall bounce-back from
+    ``reflected`` (``f*_-q`` of the cell itself), booking the mass and momentum given to the
+    platen(s) in ``wacc`` (see :func:`_gather_cell_walls`)."""
+    wx, wy = link_platens(q, y, x, rect, xwall)
     if wx < 0 and wy < 0:
         return pulled
     if wx >= 0 and wy >= 0:     # corner link: each platen supplies its own axis
