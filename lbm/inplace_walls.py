@@ -86,13 +86,20 @@ def _plane_bases(z, nz, ny, nx):
 
 
 @njit(inline="always")
+def _link_slots(slots, k, q, bases):
+    """Buffer indices of the two slots of link ``q`` of perimeter cell ``k`` in the plane of
+    ``bases`` (:func:`perimeter_links`): direction ``q`` at the cell, and direction ``-q`` at
+    the cell ``+ e_-q``."""
+    return slots[k, 0, q] + bases[1], slots[k, 1, q] + bases[1 - E[q, 2]]
+
+
+@njit(inline="always")
 def _own_slot(slots, k, q, streamed, bases):
     """Index of perimeter cell ``k``'s own ``C_q``: direction ``q`` at the cell ``+ e_q`` when
-    the buffer is streamed, else direction ``-q`` at the cell (:mod:`lbm.kernels.inplace`)."""
-    o = OPP[q]
-    if streamed:
-        return slots[k, 1, o] + bases[1 + E[q, 2]]
-    return slots[k, 0, o] + bases[1]
+    the buffer is streamed, else direction ``-q`` at the cell (:mod:`lbm.kernels.inplace`):
+    the second or the first slot of link ``-q``."""
+    at_cell, across = _link_slots(slots, k, OPP[q], bases)
+    return across if streamed else at_cell
 
 
 @njit(cache=True, _nrt=False)
@@ -142,8 +149,9 @@ def _update_plane(buf, odd, rho, z, nz, ny, nx, cells, slots, walled, rect, xwal
         if k + PREFETCH_AHEAD < n:
             ka = k + PREFETCH_AHEAD
             for q in range(Q):
-                prefetch(buf, slots[ka, 0, q] + bases[1])
-                prefetch(buf, slots[ka, 1, q] + bases[1 - E[q, 2]])
+                at_cell, across = _link_slots(slots, ka, q, bases)
+                prefetch(buf, at_cell)
+                prefetch(buf, across)
             for s in range(2):   # the particle slots of the cell, read by solid_row
                 e = ((s * eps.shape[1] + z) * eps.shape[2] + cells[ka, 0]) * eps.shape[3] \
                     + cells[ka, 1]
@@ -151,8 +159,7 @@ def _update_plane(buf, odd, rho, z, nz, ny, nx, cells, slots, walled, rect, xwal
                 prefetch(ids, e)
         y, x = cells[k, 0], cells[k, 1]
         for q in range(Q):
-            at_cell = slots[k, 0, q] + bases[1]
-            across = slots[k, 1, q] + bases[1 - E[q, 2]]
+            at_cell, across = _link_slots(slots, k, q, bases)
             src, own = (across, at_cell) if odd else (at_cell, across)
             if walled[k, q]:
                 pulled[q, k] = bounce_back_link(q, buf[src], buf[own], rho[z, y, x], y, x,
