@@ -223,9 +223,9 @@ def collide_gathered_row(buf, z, cells, n, tau, omega_m, eps, ids, centres, vels
     collision, which is BGK up to rounding where no particle covers it: a cell's arithmetic
     must not depend on the other cells of its list, which differ between a serial lattice and
     its blocks on MPI ranks (``tests/lbm/mpi_walls_check.py``: bit-identical along y)."""
-    moments_row(buf, 0, n, mom)
+    moments_row(buf, n, mom)
     solid_row(eps, ids, z, cells, n, mom, tau, centres, vels, omegas, period, sol, acc, chunk)
-    collide_psm_row(buf, 0, n, mom, sol, 1.0 / tau, omega_m, out)
+    collide_psm_row(buf, n, mom, sol, 1.0 / tau, omega_m, out)
 
 
 @njit(cache=True, fastmath=FASTMATH, _nrt=False)

@@ -40,10 +40,10 @@ EF = E.astype(np.float64)
 
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
-def moments_row(buf, x0, x1, mom):
-    """Density and velocity (Eqs. 11-12) of cells ``x0:x1`` from shifted populations."""
+def moments_row(buf, n, mom):
+    """Density and velocity (Eqs. 11-12) of the first ``n`` cells from shifted populations."""
     drho, ux, uy, uz, rho = mom[0], mom[1], mom[2], mom[3], mom[4]
-    for x in range(x0, x1):
+    for x in range(n):
         drho[x] = 0.0
         ux[x] = 0.0
         uy[x] = 0.0
@@ -51,13 +51,13 @@ def moments_row(buf, x0, x1, mom):
     for q in range(Q):
         b = buf[q]
         ex, ey, ez = EF[q, 0], EF[q, 1], EF[q, 2]
-        for x in range(x0, x1):
+        for x in range(n):
             v = b[x]
             drho[x] += v
             ux[x] += ex * v
             uy[x] += ey * v
             uz[x] += ez * v
-    for x in range(x0, x1):
+    for x in range(n):
         r = 1.0 + drho[x]
         rho[x] = r
         inv = 1.0 / r
@@ -136,15 +136,16 @@ def solid_row(eps, ids, z, cells, n, mom, tau, centres, vels, omegas, period, so
 
 
 @njit(cache=True, fastmath=FASTMATH, _nrt=False)
-def collide_psm_row(buf, x0, x1, mom, sol, omega, omega_m, out):
+def collide_psm_row(buf, n, mom, sol, omega, omega_m, out):
     """Partially saturated cells collision (Eqs. 20-21, two solids superposed).
 
     ``f_i+ = f_i + (1 - B) (f_i^eq(u) - f_i)/tau
     + sum_s B_s [f_-i - f_i + f_i^eq(rho, U_s) - f_-i^eq(rho, u)]``
     with ``B = sum_s B_s`` from :func:`solid_row` (``B = 0``: the BGK collision, Eq. 13, up to
-    rounding). Writes ``out[q, x0:x1]``. The fluid part is the two-relaxation-time (TRT)
-    variant when ``omega_m != omega``: the even part of each pair relaxes with ``omega =
-    1/tau`` (viscosity), the odd part with ``omega_m``; ``omega_m == omega`` is exactly BGK.
+    rounding), of the first ``n`` cells into ``out[q, :n]``. The fluid part is the
+    two-relaxation-time (TRT) variant when ``omega_m != omega``: the even part of each pair
+    relaxes with ``omega = 1/tau`` (viscosity), the odd part with ``omega_m``; ``omega_m ==
+    omega`` is exactly BGK.
     """
     drho, ux, uy, uz, rho = mom[0], mom[1], mom[2], mom[3], mom[4]
     bt, b1, b2 = sol[0], sol[1], sol[5]
@@ -152,7 +153,7 @@ def collide_psm_row(buf, x0, x1, mom, sol, omega, omega_m, out):
     o0 = out[0]
     bf0 = buf[0]
     w0 = W[0]
-    for x in range(x0, x1):
+    for x in range(n):
         r = rho[x]
         usq = ux[x] * ux[x] + uy[x] * uy[x] + uz[x] * uz[x]
         s1 = v1x[x] * v1x[x] + v1y[x] * v1y[x] + v1z[x] * v1z[x]
@@ -170,7 +171,7 @@ def collide_psm_row(buf, x0, x1, mom, sol, omega, omega_m, out):
         bo = buf[o]
         oq = out[q]
         oo = out[o]
-        for x in range(x0, x1):
+        for x in range(n):
             r = rho[x]
             eu = ex * ux[x] + ey * uy[x] + ez * uz[x]
             usq = ux[x] * ux[x] + uy[x] * uy[x] + uz[x] * uz[x]
