@@ -12,14 +12,15 @@ all: test
 
 setup: liggghts venv
 
-# LIGGGHTS 3.8 from Debian (library + executable); skipped when already there.
+# LIGGGHTS 3.8 from Debian (library + executable) and the GNU OpenMP runtime that
+# numba's OpenMP threading layer needs (coupler/threading_layer.py); skipped when there.
 liggghts:
-	@if ldconfig -p | grep -q 'libliggghts.so.3'; then \
-	    echo "[setup] LIGGGHTS present"; \
+	@if ldconfig -p | grep -q 'libliggghts.so.3' && ldconfig -p | grep -q 'libgomp.so.1'; then \
+	    echo "[setup] LIGGGHTS and OpenMP runtime present"; \
 	else \
-	    echo "[setup] installing LIGGGHTS from Debian packages"; \
+	    echo "[setup] installing LIGGGHTS and libgomp1 from Debian packages"; \
 	    export DEBIAN_FRONTEND=noninteractive; \
-	    apt-get update -q && apt-get install -y -q libliggghts3 liggghts; \
+	    apt-get update -q && apt-get install -y -q libliggghts3 liggghts libgomp1; \
 	fi
 
 # Virtual environment with the package (editable) and its dev extra; re-done

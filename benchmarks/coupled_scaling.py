@@ -94,6 +94,7 @@ def timed_run(toml: Path, ranks: int, threads: int) -> dict:
     lattice = summary["lattice_time_split"]
     return {
         "ranks": ranks, "threads_per_rank": threads,
+        "threading_layer": summary["threading_layer"],
         "lbm_steps": summary["lbm_steps"], "dem_substeps": summary["dem_substeps"],
         "seconds_per_step": split["total"], "lbm_steps_per_s": 1.0 / split["total"],
         "step_time_split": split, "lattice_time_split": lattice,

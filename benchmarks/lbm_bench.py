@@ -40,6 +40,7 @@ from benchmarks.bandwidth import measure_bandwidth
 from benchmarks.machine import cpu_model, llvm_cpu, simd
 from benchmarks.packing import fcc_bed, paper_monolayer, solid_indicator
 from benchmarks.roofline import ITEMSIZE, Q, dram_fraction, population_bytes, roofline_mlups
+from coupler.threading_layer import running_layer
 
 #: 9.0 M cells: 2.16 GB of fp64 / 1.08 GB of fp32 populations (two grids). The fp64 PSM
 #: measurement holds the most at once, about 9.4 GB: ours in both schemes (3.5 GB with
@@ -256,6 +257,7 @@ def run(args) -> dict:
     bw = measure_bandwidth(args.bandwidth_bytes, repetitions=10)
     report["bandwidth_gb_s"] = bw["copy_gb_s"]
     report["bandwidth"] = bw
+    report["threading_layer"] = running_layer()  # the bandwidth kernel has started it
     use_peer = not args.no_peer and lbmpy_peer.available()
     report["peer"] = lbmpy_peer.peer_config(threads) if use_peer else None
     solid = None

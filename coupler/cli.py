@@ -256,8 +256,10 @@ def main(argv: list[str] | None = None) -> int:
     files written so far stay in its output directory."""
     from coupler.config import ConfigError
     from coupler.coupling import CoupledInstability
+    from coupler.threading_layer import prefer_openmp
     from lbm.errors import LatticeInstability
 
+    prefer_openmp()
     args = build_parser().parse_args(argv)
     if args.command == "biaxial" and args.restart and args.mode != "coupled":
         print(f"demlbm biaxial: --restart continues a coupled run from its checkpoint; a "

@@ -76,6 +76,18 @@ def _liggghts() -> dict:
     return {"found": True, "version": banner, "library": library}
 
 
+def _openmp_runtime() -> dict:
+    """numba's OpenMP layer, which ``demlbm`` runs its kernels on when it loads
+    (:mod:`coupler.threading_layer`); it needs the GNU OpenMP runtime."""
+    try:
+        importlib.import_module("numba.np.ufunc.omppool")
+    except ImportError as err:
+        return {"found": False, "version": None, "error": str(err),
+                "fix": "apt-get install -y libgomp1 (or: make setup); without it the kernels "
+                       "run on TBB, slower after other load on the cores (docs/status.md)"}
+    return {"found": True, "version": "numba omp layer"}
+
+
 def _liggghts_executable() -> dict:
     try:
         out = subprocess.run(["liggghts", "-h"], capture_output=True, text=True, timeout=30)
@@ -91,6 +103,8 @@ def collect_info() -> dict:
     deps["mpi_library"] = _mpi_library()
     deps["liggghts_library"] = _liggghts()
     deps["liggghts_executable"] = _liggghts_executable()
+    if deps["numba"]["found"]:
+        deps["openmp_runtime"] = _openmp_runtime()
     threads = None
     if deps["numba"]["found"]:
         import numba

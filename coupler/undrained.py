@@ -42,6 +42,7 @@ from coupler.output import (
 from coupler.platens import NAMES
 from coupler.prepare import load_specimen
 from coupler.stress import platen_velocity_for, seepage_stress
+from coupler.threading_layer import running_layer
 
 MAX_OVERLAP_REL = 0.05
 """Mean overlap / diameter above which the run stops: the contacts are exploding."""
@@ -229,6 +230,7 @@ def _summary(config, run, first, last, beta, specimen_attrs, wall_clock, out) ->
         "step_time_split": run.stepper.timer.split(),
         "lattice_time_split": {k: v / max(run.stepper.timer.steps, 1)
                                for k, v in run.solver.time_split.items()},
+        "threading_layer": running_layer(),
     }
 
 

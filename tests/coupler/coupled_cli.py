@@ -60,16 +60,19 @@ def kill_after_first_checkpoint(config, toml, ranks: int) -> None:
 def check_kill_and_restart(base, tmp_path, ranks: int) -> None:
     """The coupled run of the prepared specimen of ``base`` killed after its first checkpoint
     and continued with ``--restart`` (same ``ranks``) ends after the same LBM steps within
-    1e-3 (relative) of the uninterrupted run in p', q and the pore pressure."""
+    1e-3 (relative) of the uninterrupted run in p', q and the pore pressure. The run's
+    kernels ran on OpenMP when its runtime loads (:mod:`coupler.threading_layer`)."""
     import pytest
 
     from tests.coupler.test_coupled_runs import _copy_specimen, coupled_config
+    from tests.coupler.test_threading_layer import expected_layer
 
     whole = coupled_config(base, run={"output_dir": str(tmp_path / "whole")})
     killed = coupled_config(base, run={"output_dir": str(tmp_path / "killed")})
     for cfg in (whole, killed):
         _copy_specimen(base, cfg)
     reference = run_biaxial(whole, tmp_path / "whole.toml", ranks)
+    assert reference["threading_layer"] in expected_layer().split(" or ")
     kill_after_first_checkpoint(killed, tmp_path / "killed.toml", ranks)
     resumed = run_biaxial(killed, tmp_path / "resumed.toml", ranks, "--restart")
     assert resumed["lbm_steps"] == reference["lbm_steps"]
