@@ -3,7 +3,11 @@
 The lattice is sized by the coupled run's own rule (``coupler.fluid.lattice_box``) for a
 101.5 um specimen; the spheres sit on a jittered 97 x 97 grid (the cost of mapping and of the
 PSM kernel, not the mechanics). Reports seconds per LBM step (mapping + collide-stream +
-force sums), the mapping part, and the peak memory. Run: ``python -m benchmarks.paper_step``.
+force sums), the mapping part, the number of mappings and the peak memory. ``--drift``
+moves every sphere that many cells per LBM step (random directions), so that a config's
+``[coupling] remap_distance`` re-maps at the intervals of a run; 0 keeps them still, and
+they are mapped at every step only with ``remap_distance = 0``. Run:
+``python -m benchmarks.paper_step``.
 """
 
 import argparse
@@ -22,6 +26,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.paper_step")
     parser.add_argument("--config", default="examples/paper.toml")
     parser.add_argument("--steps", type=int, default=5)
+    parser.add_argument("--drift", type=float, default=0.0,
+                        help="cells each sphere moves per LBM step (default 0: still)")
     args = parser.parse_args(argv)
     cfg = load_config(args.config)
     units = fluid_units(cfg)
@@ -38,18 +44,25 @@ def main(argv=None) -> int:
     xy = np.stack(np.meshgrid(g, g), -1).reshape(-1, 2)[:n]
     xy += rng.uniform(-0.05e-6, 0.05e-6, (n, 2))
     pos = np.column_stack([xy, np.full(n, cfg.specimen.thickness / 2)])
+    heading = rng.standard_normal((n, 3))
+    drift = args.drift * units.dx * heading / np.linalg.norm(heading, axis=1, keepdims=True)
     solver.set_particles(pos, np.zeros((n, 3)), np.zeros((n, 3)), d / 2)
     solver.step(2)
     t0 = time.perf_counter()
     m0 = solver.time_split["mapping"]
-    for _ in range(args.steps):
-        solver.set_particles(pos, np.zeros((n, 3)), np.zeros((n, 3)), d / 2)
+    mappings0 = solver.mapping.mappings
+    for k in range(args.steps):
+        solver.set_particles(pos + k * drift, np.zeros((n, 3)), np.zeros((n, 3)), d / 2)
         solver.step(1)
         solver.particle_forces_si()
     dt_step = (time.perf_counter() - t0) / args.steps
     mapping = (solver.time_split["mapping"] - m0) / args.steps
     print(json.dumps({"shape": shape, "cells": int(np.prod(shape)), "particles": n,
                       "seconds_per_lbm_step": dt_step, "mapping_seconds_per_step": mapping,
+                      "drift_cells_per_step": args.drift,
+                      "remap_distance": cfg.coupling.remap_distance,
+                      "mappings": solver.mapping.mappings - mappings0,
+                      "precision": cfg.fluid.precision,
                       "max_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6,
                       "lbm_dt": units.dt, "tau": units.tau}, indent=1))
     return 0

@@ -365,8 +365,17 @@ class CouplingConfig:
     bounce-back momentum of every cell next to it, the lattice fluid inside touching
     particles included; biased in a sheared packing, docs/status.md)."""
 
+    remap_distance: float = 0.0
+    """Distance, in cells, a particle centre may move from where the spheres were last
+    mapped onto the lattice before they are mapped again (:class:`lbm.solids.MappingReuse`);
+    in [0, 0.5). 0 maps them at every LBM step, as the paper does. Mapping is a third of
+    an LBM step of the paper's lattice; at its loading rate a particle takes many steps to
+    move 1e-3 cells. Measured effect on the undrained demo: ``docs/lbm.md``, Re-mapping."""
+
     def __post_init__(self):
         s = "coupling"
+        if not 0.0 <= self.remap_distance < 0.5:
+            _fail(s, "remap_distance", self.remap_distance, "must be in [0, 0.5) cells")
         if self.platen_fluid_stress not in PLATEN_FLUID_STRESS:
             _fail(s, "platen_fluid_stress", self.platen_fluid_stress,
                   f"must be one of {', '.join(PLATEN_FLUID_STRESS)}")

@@ -137,13 +137,15 @@ def make_solver(config: Config, units: UnitConverter, shape, origin, comm=None):
     if comm is None:
         solver = FluidSolver(shape=shape, units=units, origin=origin,
                              precision=config.fluid.precision,
-                             walls=True, scheme=config.fluid.scheme)
+                             walls=True, scheme=config.fluid.scheme,
+                             remap_distance_lu=config.coupling.remap_distance)
     else:
         from lbm.parallel import ParallelFluid
 
         solver = ParallelFluid(shape, units, comm=comm, dims=(1, comm.Get_size()),
                                origin=origin, precision=config.fluid.precision, walls=True,
-                               scheme=config.fluid.scheme)
+                               scheme=config.fluid.scheme,
+                               remap_distance_lu=config.coupling.remap_distance)
     solver.mach_limit = config.coupling.mach_limit
     return solver
 

@@ -230,6 +230,7 @@ def _summary(config, run, first, last, beta, specimen_attrs, wall_clock, out) ->
         "step_time_split": run.stepper.timer.split(),
         "lattice_time_split": {k: v / max(run.stepper.timer.steps, 1)
                                for k, v in run.solver.time_split.items()},
+        "lattice_mappings": run.solver.mapping.mappings,
         "threading_layer": running_layer(),
     }
 

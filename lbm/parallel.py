@@ -100,7 +100,7 @@ from lbm.inplace import InPlacePopulations
 from lbm.kernels.stores import full_on_line
 from lbm.lattice import CS2, OPP, E, Q
 from lbm.platen_motion import PlatenMotion
-from lbm.solids import map_spheres, numbered_as_given, row_order
+from lbm.solids import MappingReuse, map_spheres, numbered_as_given, row_order
 from lbm.solver import (
     _WALLS,
     FORCE_CHUNKS,
@@ -108,6 +108,7 @@ from lbm.solver import (
     collide_stream,
     collide_stream_in_place,
     particles_to_lu,
+    restore_particles,
     threads_for,
 )
 from lbm.walls import move_rectangle
@@ -162,8 +163,10 @@ class ParallelFluid(PlatenMotion):
     dims : (px, py) or None
         Blocks along x and y; ``px * py`` must equal the communicator size. Default
         :func:`default_dims`.
-    origin, precision, mach_limit, collision
-        As in :class:`lbm.solver.FluidSolver`.
+    origin, precision, mach_limit, collision, remap_distance_lu
+        As in :class:`lbm.solver.FluidSolver`. Every rank decides whether to map again from
+        all the particles, as the serial solver does, so the ranks and a serial run map at
+        the same steps.
     walls : True, False, "xy" or "y"
         As in :class:`lbm.solver.FluidSolver` (see "Platens" in the module docstring).
     check_every : int
@@ -176,7 +179,7 @@ class ParallelFluid(PlatenMotion):
 
     def __init__(self, shape, units, comm=None, dims=None, origin=(0.0, 0.0, 0.0),
                  precision="fp64", walls=False, mach_limit=0.3, collision="bgk", check_every=1,
-                 scheme="pull"):
+                 scheme="pull", remap_distance_lu=0.0):
         if walls not in _WALLS:
             raise ValueError(f"walls must be True, False, 'xy' or 'y', got {walls!r}")
         if precision not in _PRECISIONS:
@@ -239,6 +242,7 @@ class ParallelFluid(PlatenMotion):
         self._dtype = np.dtype(dtype)
         self._eps = full_on_line((2, nz, lny, lnx), np.float32, 0)
         self._ids = full_on_line((2, nz, lny, lnx), np.int32, -1)
+        self.mapping = MappingReuse(remap_distance_lu)
         self._stats = np.zeros((nz, 3))
         # periodic (minimum image) only along whole axes without platens
         self._period = np.array([0.0 if px > 1 or "x" in self.walls else nx,
@@ -406,6 +410,12 @@ class ParallelFluid(PlatenMotion):
         self.n_particles = n
         self._particles_lu = tuple(np.array(a, dtype=np.float64)
                                    for a in (centres, vels, omegas, radii))
+        if self.mapping.keeps(self._particles_lu[0], self._particles_lu[3]):
+            # the kept mapping's images, each moved with its particle
+            self._centres = self._particles_lu[0][self._src] + self._image_shift
+            self._vels, self._omegas = (np.ascontiguousarray(a[self._src])
+                                        for a in self._particles_lu[1:3])
+            return
         src = np.arange(n)
         cen = np.array(centres, dtype=np.float64).reshape(n, 3)
         reach = np.asarray(radii, float) + _HALF_DIAG
@@ -430,6 +440,7 @@ class ParallelFluid(PlatenMotion):
         src, cen = src[order], cen[order]
         self._src = np.ascontiguousarray(src)
         self._centres = np.ascontiguousarray(cen)
+        self._image_shift = self._centres - self._particles_lu[0][src]
         self._vels = np.ascontiguousarray(np.asarray(vels, float).reshape(n, 3)[src])
         self._omegas = np.ascontiguousarray(np.asarray(omegas, float).reshape(n, 3)[src])
         self._radii = np.ascontiguousarray(np.asarray(radii, float).reshape(n)[src])
@@ -438,6 +449,7 @@ class ParallelFluid(PlatenMotion):
         self._partial_force = self._particle_force
         self._forces_reduced = True
         map_spheres(self._centres, self._radii, self._period > 0, self._eps, self._ids)
+        self.mapping.mapped(self._particles_lu[0], self._particles_lu[3])
 
     # ---- time stepping ---------------------------------------------------------------------
     def step(self, n=1):
@@ -680,7 +692,8 @@ class ParallelFluid(PlatenMotion):
         if self.rank != root:
             return None
         centres, vels, omegas, radii = self._particles_lu
-        d = {"f": f, "eps": eps, "ids": ids, "centres": centres, "vels": vels,
+        d = {"f": f, "eps": eps, "ids": ids, "centres": centres,
+             "mapped_centres": self.mapping.mapped_centres(centres), "vels": vels,
              "omegas": omegas, "radii": radii, "rect": self._rect, "strip": strip,
              "platen_lu": self._platen_lu, "platen_v_lu": self._platen_v_lu,
              "body_force": self._body_force, "particle_force": forces,
@@ -699,7 +712,7 @@ class ParallelFluid(PlatenMotion):
                              f"this lattice {(Q, nz, ny, nx)} {self._dtype}")
         self.set_populations(d["f"], streamed=self.scheme == "aa"
                              and bool(d.get("f_streamed", False)))
-        self._set_particle_arrays(d["centres"], d["vels"], d["omegas"], d["radii"])
+        restore_particles(self, d)
         self._rect = np.array(d["rect"], dtype=np.int64)
         self._strip = np.array(d["strip"], float) if self._keeps_books else np.zeros(4)
         self._platen_lu = np.array(d["platen_lu"], float)

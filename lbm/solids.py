@@ -235,6 +235,54 @@ def numbered_as_given(ids, src):
     return lookup[ids]
 
 
+class MappingReuse:
+    """Whether the covering fractions of the last mapping may serve the particles as they
+    are now.
+
+    ``distance`` (cells): the last mapping is kept while no centre has moved this far from
+    where it was mapped (and the particles are the same, with the same radii); 0, the
+    default and the paper's practice, maps every time. A kept mapping is that of spheres
+    displaced by less than ``distance``; the solid velocities, the lever arms of the
+    torques and everything else the kernels compute take the current centres. Measured
+    effect on a coupled run: ``docs/lbm.md`` (Re-mapping).
+    """
+
+    def __init__(self, distance: float = 0.0):
+        distance = float(distance)
+        if not 0.0 <= distance < 0.5:
+            raise ValueError(f"remap distance must be in [0, 0.5) cells, got {distance}")
+        self.distance = distance
+        self.centres = None  # (N, 3) centres of the last mapping, in the order given
+        self.radii = None
+        self.mappings = 0
+        self.reuses = 0
+
+    def keeps(self, centres, radii) -> bool:
+        """True (and counted) when the last mapping may be kept for ``centres``, ``radii``."""
+        if (self.distance == 0.0 or self.centres is None
+                or centres.shape != self.centres.shape or not np.array_equal(radii, self.radii)):
+            return False
+        moved = np.einsum("ij,ij->i", centres - self.centres, centres - self.centres)
+        if moved.size and moved.max() >= self.distance * self.distance:
+            return False
+        self.reuses += 1
+        return True
+
+    def forget(self) -> None:
+        """Map the next particles whatever their displacement (a state is being restored)."""
+        self.centres = None
+
+    def mapped_centres(self, centres):
+        """The centres of the last mapping, for a checkpoint (``centres`` if none yet)."""
+        return np.array(centres if self.centres is None else self.centres, copy=True)
+
+    def mapped(self, centres, radii) -> None:
+        """Record a mapping of ``centres``, ``radii``."""
+        self.centres = np.array(centres, dtype=np.float64, copy=True)
+        self.radii = np.array(radii, dtype=np.float64, copy=True)
+        self.mappings += 1
+
+
 def map_spheres(centres, radii, periodic, eps, ids):
     """Fill the covering fractions and particle indices of every cell.
 

@@ -29,7 +29,13 @@ from lbm.kernels.psm import psm_step
 from lbm.kernels.stores import full_on_line
 from lbm.lattice import CS2, Q
 from lbm.platen_motion import PlatenMotion, PlatenState  # noqa: F401  (PlatenState: public here)
-from lbm.solids import check_periodic_reach, map_spheres, numbered_as_given, row_order
+from lbm.solids import (
+    MappingReuse,
+    check_periodic_reach,
+    map_spheres,
+    numbered_as_given,
+    row_order,
+)
 from lbm.walls import move_rectangle, wall_step
 
 MAGIC = 3.0 / 16.0
@@ -54,6 +60,17 @@ def threads_for(cells):
         yield
     finally:
         numba.set_num_threads(threads)
+
+
+def restore_particles(lattice, d) -> None:
+    """The particles of a state dict ``d`` on ``lattice`` (either solver): mapped where the
+    saved run last mapped them (``mapped_centres``, absent from older states: the
+    centres), then set at their saved centres, so the run goes on bit-identically whatever
+    its :class:`lbm.solids.MappingReuse` distance."""
+    lattice.mapping.forget()
+    rest = (d["vels"], d["omegas"], d["radii"])
+    lattice._set_particle_arrays(d.get("mapped_centres", d["centres"]), *rest)
+    lattice._set_particle_arrays(d["centres"], *rest)
 
 
 def particles_to_lu(units, origin, positions, velocities, omegas, radii, shape, walls):
@@ -142,10 +159,14 @@ class FluidSolver(PlatenMotion):
         Population storage: "aa" one grid advanced in place (the AA pattern,
         :mod:`lbm.inplace`), "pull" two grids (the scheme of :class:`lbm.parallel.ParallelFluid`:
         a serial "pull" run and an MPI run agree bit for bit). Same steps to round-off.
+    remap_distance_lu : float
+        Cells a particle centre may move from where it was last mapped before the spheres
+        are mapped again (:class:`lbm.solids.MappingReuse`); 0 maps at every
+        :meth:`set_particles`.
     """
 
     def __init__(self, shape, units, origin=(0.0, 0.0, 0.0), precision="fp64", walls=True,
-                 mach_limit=0.3, collision="bgk", scheme="aa"):
+                 mach_limit=0.3, collision="bgk", scheme="aa", remap_distance_lu=0.0):
         if precision not in _PRECISIONS:
             raise ValueError(f"precision must be 'fp64' or 'fp32', got {precision!r}")
         if collision not in ("bgk", "trt"):
@@ -175,6 +196,7 @@ class FluidSolver(PlatenMotion):
             self._g = full_on_line((Q, nz, ny, nx), dtype, 0)
         self._eps = full_on_line((2, nz, ny, nx), np.float32, 0)
         self._ids = full_on_line((2, nz, ny, nx), np.int32, -1)
+        self.mapping = MappingReuse(remap_distance_lu)
         self._stats = np.zeros((nz, 3))
         self._wacc = np.zeros((nz, 4, 6))
         self._period = np.array([0.0 if "x" in self.walls else nx,
@@ -219,15 +241,21 @@ class FluidSolver(PlatenMotion):
     def _set_particle_arrays(self, centres, vels, omegas, radii):
         """Keep the particles (lattice units) as given, for :meth:`state`, and hand the
         kernels a copy in :func:`lbm.solids.row_order` (``_src``: the given index of each
-        kernel particle; forces are put back in the given order)."""
+        kernel particle; forces are put back in the given order). Where the last mapping is
+        kept (``_mapping``), the kernels keep its order too."""
         self._particles_lu = tuple(np.array(a, dtype=np.float64)
                                    for a in (centres, vels, omegas, radii))
+        if self.mapping.keeps(self._particles_lu[0], self._particles_lu[3]):
+            self._centres, self._vels, self._omegas = (
+                np.ascontiguousarray(a[self._src]) for a in self._particles_lu[:3])
+            return
         self._src = row_order(centres)
         self._centres, self._vels, self._omegas, self._radii = (
             np.ascontiguousarray(a[self._src]) for a in self._particles_lu)
         self._acc = np.zeros((self._force_chunks(), len(centres), 6))
         self._particle_force = np.zeros((len(centres), 6))
         map_spheres(self._centres, self._radii, self._period > 0, self._eps, self._ids)
+        self.mapping.mapped(self._particles_lu[0], self._particles_lu[3])
 
     def _force_chunks(self):
         """Fixed number of z chunks for the force sums: reproducible for any thread count."""
@@ -375,6 +403,7 @@ class FluidSolver(PlatenMotion):
         """
         d = {k.lstrip("_"): np.array(getattr(self, k), copy=True) for k in self._STATE_KEYS}
         d.update(zip(self._PARTICLE_KEYS, (a.copy() for a in self._particles_lu), strict=True))
+        d["mapped_centres"] = self.mapping.mapped_centres(self._particles_lu[0])
         d["eps"] = self._eps.copy()
         d["ids"] = numbered_as_given(self._ids, self._src)
         d["f"] = np.array(self._populations(), copy=True)
@@ -394,7 +423,7 @@ class FluidSolver(PlatenMotion):
             self._inplace.assign(d["f"], streamed=bool(d.get("f_streamed", False)))
         else:
             self._f[...] = d["f"]
-        self._set_particle_arrays(*(d[k] for k in self._PARTICLE_KEYS))
+        restore_particles(self, d)
         for k in self._STATE_KEYS:
             setattr(self, k, np.array(d[k.lstrip("_")], copy=True))
         self.step_count = int(d["step_count"])

@@ -36,6 +36,8 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
         ({"fluid": {"precision": "fp16"}}, "[fluid] precision = 'fp16': must be one of fp64, fp32"),
         ({"fluid": {"grid_offset": [1.0, 0.0]}}, "[fluid] grid_offset = [1.0, 0.0]: must be two"),
         ({"fluid": {"grid_offset": [0.5]}}, "[fluid] grid_offset"),
+        ({"coupling": {"remap_distance": 0.5}}, "[coupling] remap_distance = 0.5: must be in"),
+        ({"coupling": {"remap_distance": -1e-3}}, "[coupling] remap_distance"),
         ({"coupling": {"bvalue_compressibilities": [-1e-6]}},
          "[coupling] bvalue_compressibilities"),
         ({"specimens": {}}, "did you mean [specimen]"),

@@ -24,6 +24,9 @@ runs :class:`lbm.solver.FluidSolver` alongside and compares:
 ``--scheme aa`` runs both solvers in place (y blocks only; with ``--steps`` odd at half
 time, e.g. 202, the checkpoint falls after an odd step); ``--precision fp32`` stores both in
 float32 (the coupled runs' ``[fluid] precision``), under the same checks.
+``--remap-distance D`` (cells) moves the spheres with their velocities at every step and
+keeps a mapping until one has moved D (:class:`lbm.solids.MappingReuse`, the coupled runs'
+``[coupling] remap_distance``): the ranks and the serial solver map at the same steps.
 
 Rank 0 prints one JSON line ``{"ok": ..., "cases": [...]}``; every rank exits 1 on failure.
 """
@@ -65,10 +68,12 @@ def platen_state(k, moved):
                        sliding=UNITS.velocity_to_si(SLIDING_LU))
 
 
-def particles():
+def particles(k=0):
+    """The spheres at step ``k``: moved by ``k`` steps of their velocity."""
     rng = np.random.default_rng(11)
     n = len(SPHERES)
-    return ((SPHERES[:, :3] + 0.5) * DX, UNITS.velocity_to_si(4e-3 * rng.standard_normal((n, 3))),
+    v_lu = 4e-3 * rng.standard_normal((n, 3))
+    return ((SPHERES[:, :3] + v_lu * k + 0.5) * DX, UNITS.velocity_to_si(v_lu),
             UNITS.angular_velocity_to_si(1e-3 * rng.standard_normal((n, 3))), SPHERES[:, 3] * DX)
 
 
@@ -86,10 +91,13 @@ def start(solver):
 
 
 def advance(solver, k0, k1):
-    """Steps ``k0 .. k1 - 1``: re-place the platens every 10 steps, as the coupler does."""
+    """Steps ``k0 .. k1 - 1``: re-place the platens every 10 steps, as the coupler does; with a
+    remap distance, move the spheres at every step."""
     for k in range(k0, k1):
         if k and k % 10 == 0:
             solver.set_platens(platen_state(k, moved=True))
+        if solver.mapping.distance > 0.0:
+            solver.set_particles(*particles(k))
         solver.step(1)
 
 
@@ -104,10 +112,11 @@ def rel(a, b):
     return float(np.abs(np.asarray(a) - np.asarray(b)).max() / np.abs(b).max())
 
 
-def run_case(comm, dims, steps, scheme, precision):
+def run_case(comm, dims, steps, scheme, precision, remap):
     rank = comm.Get_rank()
+    options = {"scheme": scheme, "precision": precision, "remap_distance_lu": remap}
     par = ParallelFluid(SHAPE, UNITS, comm=comm, dims=dims, walls=True, check_every=20,
-                        scheme=scheme, precision=precision)
+                        **options)
     start(par)
     advance(par, 0, steps // 2)
     ckpt = par.state()
@@ -118,7 +127,7 @@ def run_case(comm, dims, steps, scheme, precision):
 
     # restart from the decomposed checkpoint on a fresh decomposed lattice
     again = ParallelFluid(SHAPE, UNITS, comm=comm, dims=dims, walls=True, check_every=20,
-                          scheme=scheme, precision=precision)
+                          **options)
     again.load_state(comm.bcast(ckpt, root=0))
     advance(again, steps // 2, steps)
     f_again = again.gather_populations()
@@ -127,7 +136,7 @@ def run_case(comm, dims, steps, scheme, precision):
     ser_state = None
     out = None
     if rank == 0:
-        ser = FluidSolver(SHAPE, UNITS, walls=True, scheme=scheme, precision=precision)
+        ser = FluidSolver(SHAPE, UNITS, walls=True, **options)
         f_ser = None
         start(ser)
         advance(ser, 0, steps // 2)
@@ -138,14 +147,15 @@ def run_case(comm, dims, steps, scheme, precision):
         s_fforce = ser._particle_force
         f_ser = ser.state()["f"]
         # the decomposed checkpoint continued serially
-        ser_again = FluidSolver(SHAPE, UNITS, walls=True, scheme=scheme, precision=precision)
+        ser_again = FluidSolver(SHAPE, UNITS, walls=True, **options)
         ser_again.load_state(ckpt)
         advance(ser_again, steps // 2, steps)
         f_ser_again = ser_again.state()["f"]
         diff = np.abs(f_par - f_ser)
         scale = np.abs(f_ser).max()
         out = {"dims": list(par.dims), "ranks": comm.Get_size(), "steps": steps,
-               "scheme": scheme, "precision": precision,
+               "scheme": scheme, "precision": precision, "remap_distance": remap,
+               "mappings": par.mapping.mappings, "mappings_serial": ser.mapping.mappings,
                "rect_final": rect.tolist(), "rect_serial": ser._rect.tolist(),
                "rect_start": [int(v) for v in np.array(
                    [np.floor(PLATENS_LU[0]) + 1, np.ceil(PLATENS_LU[1]) - 1,
@@ -166,7 +176,7 @@ def run_case(comm, dims, steps, scheme, precision):
                "restart_mass_rel_diff": abs(mass_again - mass) / mass}
     # the serial checkpoint continued on the decomposed lattice
     from_serial = ParallelFluid(SHAPE, UNITS, comm=comm, dims=dims, walls=True,
-                                check_every=20, scheme=scheme, precision=precision)
+                                check_every=20, **options)
     from_serial.load_state(comm.bcast(ser_state, root=0))
     advance(from_serial, steps // 2, steps)
     f_from_serial = from_serial.gather_populations()
@@ -200,11 +210,14 @@ def main(argv=None):
                    help="lattice storage of both the decomposed and the serial solver")
     p.add_argument("--precision", default="fp64", choices=("fp64", "fp32"),
                    help="population type of both solvers")
+    p.add_argument("--remap-distance", type=float, default=0.0,
+                   help="cells; > 0: spheres move every step, mapped again after this far")
     args = p.parse_args(argv)
     comm = MPI.COMM_WORLD
     all_dims = ([tuple(int(v) for v in d.split("x")) for d in args.dims.split(",")]
                 if args.dims else [None])
-    results = [run_case(comm, dims, args.steps, args.scheme, args.precision)
+    results = [run_case(comm, dims, args.steps, args.scheme, args.precision,
+                        args.remap_distance)
                for dims in all_dims]
     ok = True
     if comm.Get_rank() == 0:
