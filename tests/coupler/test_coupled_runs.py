@@ -102,6 +102,31 @@ def test_fp32_lattice_gives_the_undrained_response_of_the_fp64_one(prepared, tmp
             run_undrained_biaxial(mixed, restart=True)
 
 
+def test_a_kept_mapping_changes_the_undrained_response_within_its_bound(prepared, tmp_path):
+    """``[coupling] remap_distance = 1e-3`` against mapping at every step, same specimen and
+    loading: fewer mappings than LBM steps, the fluid mass between the platens conserved as
+    tightly (2e-15), and p', q and the pore pressure within 1e-3 sigma_c (measured here 61
+    mappings in 282 steps and 6.9e-5 sigma_c; the demo to 1% strain, 6888 steps: at most
+    1.3e-3 sigma_c, docs/lbm.md, Re-mapping)."""
+    from coupler.undrained import run_undrained_biaxial
+
+    base = prepared[0]
+    runs = {}
+    for distance in (0.0, 1e-3):
+        config = coupled_config(base, run={"output_dir": str(tmp_path / f"d{distance}")},
+                                coupling={"remap_distance": distance},
+                                biaxial={"axial_strain_final": 0.002})
+        _copy_specimen(base, config)
+        runs[distance] = run_undrained_biaxial(config)
+    every, kept = runs[0.0], runs[1e-3]
+    assert every["lattice_mappings"] == every["lbm_steps"] + 1
+    assert 1 < kept["lattice_mappings"] < every["lbm_steps"] / 2
+    assert abs(kept["fluid_mass_change_rel"]) < 2e-15
+    sigma_c = base.specimen.confining_stress
+    for key in ("p_final", "q_final", "pore_pressure_final"):
+        assert abs(kept[key] - every[key]) < 1e-3 * sigma_c, key
+
+
 def test_killed_and_restarted_coupled_run_matches_the_uninterrupted_one(prepared, tmp_path):
     """Kill-and-restart: ``demlbm biaxial --mode coupled`` killed (SIGKILL) as soon as its
     first checkpoint (LBM step 100) is complete, then continued with ``--restart``, ends
