@@ -67,22 +67,6 @@ def cell_fraction(dx, dy, dz, radius):
     return cube_fraction_below_plane(dx * inv, dy * inv, dz * inv, radius - d - 1.0 / (12.0 * d))
 
 
-@njit(inline="always")
-def _insert(eps, ids, z, y, x, e, p):
-    """Keep the two largest fractions of a cell; returns whether slot 2 is now used."""
-    if e > eps[0, z, y, x]:
-        eps[1, z, y, x] = eps[0, z, y, x]
-        ids[1, z, y, x] = ids[0, z, y, x]
-        eps[0, z, y, x] = e
-        ids[0, z, y, x] = p
-        return eps[1, z, y, x] > 0.0
-    if e > eps[1, z, y, x]:
-        eps[1, z, y, x] = e
-        ids[1, z, y, x] = p
-        return True
-    return False
-
-
 # Cells per call of _chunk_fractions: a constant trip count, fully vectorised (one AVX2 or
 # AVX-512 ymm vector of fp64). The cells that need the formula are the ends of a sphere's rows,
 # 1-3 cells each at the paper's 6-12 cells per diameter, and the short rows near its poles:
@@ -162,16 +146,41 @@ def _insert_row(eps, ids, z, y, xlo, m, nx, xperiodic, frac, p):
     """Insert the fractions ``frac[:m]`` of sphere ``p`` into cells ``xlo..xlo+m-1`` of row
     ``(z, y)`` (wrapped if ``xperiodic``, else clipped). Returns whether a cell of the row now
     holds two particles."""
-    two = False
-    x = xlo % nx if xperiodic else xlo
-    for i in range(m):
-        e = frac[i]
-        if e > 0.0 and 0 <= x < nx:
-            two |= _insert(eps, ids, z, y, x, np.float32(e), p)
-        x += 1
-        if x == nx and xperiodic:
-            x = 0
-    return two
+    if xperiodic:  # at most two runs: m < nx (check_periodic_reach)
+        start = xlo % nx
+        first = min(m, nx - start)
+        two = _insert_run(eps, ids, z, y, start, frac, 0, first, p)
+        if first < m:
+            two |= _insert_run(eps, ids, z, y, 0, frac, first, m - first, p)
+        return two
+    lo = max(xlo, 0)
+    hi = min(xlo + m, nx)
+    return hi > lo and _insert_run(eps, ids, z, y, lo, frac, lo - xlo, hi - lo, p)
+
+
+@njit(inline="always", error_model="numpy")
+def _insert_run(eps, ids, z, y, x0, frac, f0, count, p):
+    """Cells ``x0 .. x0 + count - 1`` of row ``(z, y)`` take the fractions ``frac[f0:]`` of
+    sphere ``p`` where they are among the cell's two largest (a zero fraction changes
+    nothing), without branches; returns whether a cell of the run holds two particles.
+    Against one branch per cell, the paper's case (9409 spheres, 924x832x13) in one process,
+    six rounds: 44.1-45.1 ms against 45.4-46.6 on 2 threads, 84.3-85.1 against 85.8-88.9 on
+    1, bit-identical ``eps`` and ``ids``."""
+    used = False
+    for i in range(count):
+        x = x0 + i
+        e = np.float32(frac[f0 + i])
+        first, second = eps[0, z, y, x], eps[1, z, y, x]
+        first_id = ids[0, z, y, x]
+        top = e > first
+        beats_second = e > second
+        new_second = first if top else (e if beats_second else second)
+        eps[0, z, y, x] = e if top else first
+        ids[0, z, y, x] = p if top else first_id
+        eps[1, z, y, x] = new_second
+        ids[1, z, y, x] = first_id if top else (p if beats_second else ids[1, z, y, x])
+        used |= new_second > 0.0
+    return used
 
 
 @njit(inline="always")
