@@ -19,6 +19,7 @@ import numpy as np
 
 from coupler.config import load_config
 from coupler.fluid import fluid_units, lattice_box, make_solver
+from coupler.threading_layer import prefer_openmp, running_layer
 from lbm.solver import PlatenState
 
 
@@ -29,6 +30,7 @@ def main(argv=None) -> int:
     parser.add_argument("--drift", type=float, default=0.0,
                         help="cells each sphere moves per LBM step (default 0: still)")
     args = parser.parse_args(argv)
+    prefer_openmp()  # the layer of a demlbm run
     cfg = load_config(args.config)
     units = fluid_units(cfg)
     side = 101.5e-6
@@ -62,7 +64,7 @@ def main(argv=None) -> int:
                       "drift_cells_per_step": args.drift,
                       "remap_distance": cfg.coupling.remap_distance,
                       "mappings": solver.mapping.mappings - mappings0,
-                      "precision": cfg.fluid.precision,
+                      "precision": cfg.fluid.precision, "threading_layer": running_layer(),
                       "max_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6,
                       "lbm_dt": units.dt, "tau": units.tau}, indent=1))
     return 0

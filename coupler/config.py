@@ -36,6 +36,7 @@ import tomllib
 
 from coupler import materials
 from coupler.materials import ContactMaterial
+from lbm.solids import MAX_REMAP_DISTANCE
 
 
 class ConfigError(ValueError):
@@ -368,14 +369,15 @@ class CouplingConfig:
     remap_distance: float = 0.0
     """Distance, in cells, a particle centre may move from where the spheres were last
     mapped onto the lattice before they are mapped again (:class:`lbm.solids.MappingReuse`);
-    in [0, 0.5). 0 maps them at every LBM step, as the paper does. Mapping is a third of
-    an LBM step of the paper's lattice; at its loading rate a particle takes many steps to
-    move 1e-3 cells. Measured effect on the undrained demo: ``docs/lbm.md``, Re-mapping."""
+    in [0, 0.5) (``lbm.solids.MAX_REMAP_DISTANCE``). 0 maps them at every LBM step, as the
+    paper does. Mapping is a third of an LBM step of the paper's lattice. Measured effect on
+    the undrained demo: ``docs/lbm.md``, Re-mapping."""
 
     def __post_init__(self):
         s = "coupling"
-        if not 0.0 <= self.remap_distance < 0.5:
-            _fail(s, "remap_distance", self.remap_distance, "must be in [0, 0.5) cells")
+        if not 0.0 <= self.remap_distance < MAX_REMAP_DISTANCE:
+            _fail(s, "remap_distance", self.remap_distance,
+                  f"must be in [0, {MAX_REMAP_DISTANCE}) cells")
         if self.platen_fluid_stress not in PLATEN_FLUID_STRESS:
             _fail(s, "platen_fluid_stress", self.platen_fluid_stress,
                   f"must be one of {', '.join(PLATEN_FLUID_STRESS)}")

@@ -21,8 +21,10 @@ PREFERRED_ORDER = ("omp", "tbb", "workqueue")
 
 def prefer_openmp() -> None:
     """Put OpenMP first in numba's layer order, for this process and the ones it starts
-    (MPI ranks). A user's own ``NUMBA_THREADING_LAYER`` or ``NUMBA_THREADING_LAYER_PRIORITY``
-    is kept. Has no effect once a parallel kernel has run in this process."""
+    (MPI ranks). A user's own ``NUMBA_THREADING_LAYER`` (which numba takes before any order)
+    or ``NUMBA_THREADING_LAYER_PRIORITY`` in the environment is kept; an order set in a
+    ``.numba_config.yaml`` is not. Has no effect once a parallel kernel has run in this
+    process."""
     if PRIORITY_VARIABLE in os.environ:
         return
     os.environ[PRIORITY_VARIABLE] = " ".join(PREFERRED_ORDER)

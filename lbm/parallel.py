@@ -406,50 +406,62 @@ class ParallelFluid(PlatenMotion):
         self.time_split["mapping"] += time.perf_counter() - t0
 
     def _set_particle_arrays(self, centres, vels, omegas, radii):
+        """As :meth:`lbm.solver.FluidSolver._set_particle_arrays`, for the images of the
+        particles that reach this rank's block and ghosts (``_src``: the given index of each,
+        in row order; ``_image_add``: the period added along x and y). A kept mapping keeps
+        its images, and their local centres take the same arithmetic as a new mapping's."""
         n = len(centres)
         self.n_particles = n
         self._particles_lu = tuple(np.array(a, dtype=np.float64)
                                    for a in (centres, vels, omegas, radii))
-        if self.mapping.keeps(self._particles_lu[0], self._particles_lu[3]):
-            # the kept mapping's images, each moved with its particle
-            self._centres = self._particles_lu[0][self._src] + self._image_shift
-            self._vels, self._omegas = (np.ascontiguousarray(a[self._src])
-                                        for a in self._particles_lu[1:3])
-            return
+        given, radii_given = self._particles_lu[0].reshape(n, 3), self._particles_lu[3]
+        keep = self.mapping.keeps(given, radii_given)
+        if not keep:
+            self._src, self._image_add = self._images(given, radii_given)
+        self._centres = np.ascontiguousarray((given[self._src] + self._image_add)
+                                             - self._local_origin())
+        self._vels = np.ascontiguousarray(self._particles_lu[1].reshape(n, 3)[self._src])
+        self._omegas = np.ascontiguousarray(self._particles_lu[2].reshape(n, 3)[self._src])
+        self._radii = np.ascontiguousarray(radii_given.reshape(n)[self._src])
+        self._acc = np.zeros((min(self.shape[2], FORCE_CHUNKS), len(self._src), 6))
+        self._particle_force = np.zeros((n, 6))
+        self._partial_force = self._particle_force
+        self._forces_reduced = True
+        if not keep:
+            map_spheres(self._centres, self._radii, self._period > 0, self._eps, self._ids)
+            self.mapping.mapped(given, radii_given)
+
+    def _images(self, centres, radii):
+        """``(src, add)``: the given index of every image of a particle that reaches this
+        rank's block and ghosts, and the period added to its centre along x and y (periodic
+        images along a periodic axis only: the serial solver has platens on the others), in
+        :func:`lbm.solids.row_order` of the local centres."""
+        n = len(centres)
         src = np.arange(n)
-        cen = np.array(centres, dtype=np.float64).reshape(n, 3)
-        reach = np.asarray(radii, float) + _HALF_DIAG
+        add = np.zeros((n, 3))
+        reach = radii + _HALF_DIAG
         for axis in (0, 1):
             if not self.ghost[axis]:
                 continue
             length = self.shape[axis]
             lo = self.offset[axis] - 1                     # first local cell (a ghost)
             hi = self.offset[axis] + self.owned[axis]      # last local cell (a ghost)
-            keep_src, keep_cen = [], []
-            # periodic images along a periodic axis only (platens: the serial solver has none)
+            keep_src, keep_add = [], []
             for k in ((0,) if "xy"[axis] in self.walls else (-1, 0, 1)):
-                c = cen.copy()
-                c[:, axis] = cen[:, axis] + k * length
-                hit = (c[:, axis] + reach[src] > lo) & (c[:, axis] - reach[src] < hi)
+                c = centres[src, axis] + k * length
+                hit = (c + reach[src] > lo) & (c - reach[src] < hi)
+                a = add[hit]
+                a[:, axis] = k * length
                 keep_src.append(src[hit])
-                keep_cen.append(c[hit])
+                keep_add.append(a)
             src = np.concatenate(keep_src)
-            cen = np.concatenate(keep_cen)
-            cen[:, axis] -= lo                              # local coordinates
-        order = row_order(cen)                              # as FluidSolver's kernels
-        src, cen = src[order], cen[order]
-        self._src = np.ascontiguousarray(src)
-        self._centres = np.ascontiguousarray(cen)
-        self._image_shift = self._centres - self._particles_lu[0][src]
-        self._vels = np.ascontiguousarray(np.asarray(vels, float).reshape(n, 3)[src])
-        self._omegas = np.ascontiguousarray(np.asarray(omegas, float).reshape(n, 3)[src])
-        self._radii = np.ascontiguousarray(np.asarray(radii, float).reshape(n)[src])
-        self._acc = np.zeros((min(self.shape[2], FORCE_CHUNKS), len(src), 6))
-        self._particle_force = np.zeros((n, 6))
-        self._partial_force = self._particle_force
-        self._forces_reduced = True
-        map_spheres(self._centres, self._radii, self._period > 0, self._eps, self._ids)
-        self.mapping.mapped(self._particles_lu[0], self._particles_lu[3])
+            add = np.concatenate(keep_add)
+        order = row_order((centres[src] + add) - self._local_origin())  # as FluidSolver's
+        return np.ascontiguousarray(src[order]), add[order]
+
+    def _local_origin(self):
+        """(3,) global index of local cell 0 along x, y (the first ghost), and z (0)."""
+        return np.array([self.offset[a] - 1 if self.ghost[a] else 0 for a in (0, 1)] + [0])
 
     # ---- time stepping ---------------------------------------------------------------------
     def step(self, n=1):

@@ -146,7 +146,7 @@ def _insert_row(eps, ids, z, y, xlo, m, nx, xperiodic, frac, p):
     """Insert the fractions ``frac[:m]`` of sphere ``p`` into cells ``xlo..xlo+m-1`` of row
     ``(z, y)`` (wrapped if ``xperiodic``, else clipped). Returns whether a cell of the row now
     holds two particles."""
-    if xperiodic:  # at most two runs: m < nx (check_periodic_reach)
+    if xperiodic:  # at most two runs: m <= nx (check_periodic_reach)
         start = xlo % nx
         first = min(m, nx - start)
         two = _insert_run(eps, ids, z, y, start, frac, 0, first, p)
@@ -244,6 +244,10 @@ def numbered_as_given(ids, src):
     return lookup[ids]
 
 
+#: a kept mapping is that of spheres less than this many cells from where they are
+MAX_REMAP_DISTANCE = 0.5
+
+
 class MappingReuse:
     """Whether the covering fractions of the last mapping may serve the particles as they
     are now.
@@ -258,24 +262,21 @@ class MappingReuse:
 
     def __init__(self, distance: float = 0.0):
         distance = float(distance)
-        if not 0.0 <= distance < 0.5:
-            raise ValueError(f"remap distance must be in [0, 0.5) cells, got {distance}")
+        if not 0.0 <= distance < MAX_REMAP_DISTANCE:
+            raise ValueError(f"remap distance must be in [0, {MAX_REMAP_DISTANCE}) cells, got "
+                             f"{distance}")
         self.distance = distance
         self.centres = None  # (N, 3) centres of the last mapping, in the order given
         self.radii = None
-        self.mappings = 0
-        self.reuses = 0
+        self.mappings = 0  # mappings of at least one particle
 
     def keeps(self, centres, radii) -> bool:
-        """True (and counted) when the last mapping may be kept for ``centres``, ``radii``."""
+        """True when the last mapping may be kept for ``centres``, ``radii``."""
         if (self.distance == 0.0 or self.centres is None
                 or centres.shape != self.centres.shape or not np.array_equal(radii, self.radii)):
             return False
         moved = np.einsum("ij,ij->i", centres - self.centres, centres - self.centres)
-        if moved.size and moved.max() >= self.distance * self.distance:
-            return False
-        self.reuses += 1
-        return True
+        return not (moved.size and moved.max() >= self.distance * self.distance)
 
     def forget(self) -> None:
         """Map the next particles whatever their displacement (a state is being restored)."""
@@ -289,7 +290,7 @@ class MappingReuse:
         """Record a mapping of ``centres``, ``radii``."""
         self.centres = np.array(centres, dtype=np.float64, copy=True)
         self.radii = np.array(radii, dtype=np.float64, copy=True)
-        self.mappings += 1
+        self.mappings += len(self.centres) > 0
 
 
 def map_spheres(centres, radii, periodic, eps, ids):

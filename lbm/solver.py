@@ -69,7 +69,9 @@ def restore_particles(lattice, d) -> None:
     its :class:`lbm.solids.MappingReuse` distance."""
     lattice.mapping.forget()
     rest = (d["vels"], d["omegas"], d["radii"])
-    lattice._set_particle_arrays(d.get("mapped_centres", d["centres"]), *rest)
+    mapped = d.get("mapped_centres", d["centres"])
+    if not np.array_equal(mapped, d["centres"]):
+        lattice._set_particle_arrays(mapped, *rest)
     lattice._set_particle_arrays(d["centres"], *rest)
 
 
@@ -242,20 +244,19 @@ class FluidSolver(PlatenMotion):
         """Keep the particles (lattice units) as given, for :meth:`state`, and hand the
         kernels a copy in :func:`lbm.solids.row_order` (``_src``: the given index of each
         kernel particle; forces are put back in the given order). Where the last mapping is
-        kept (``_mapping``), the kernels keep its order too."""
+        kept (``mapping``), the kernels keep its order too."""
         self._particles_lu = tuple(np.array(a, dtype=np.float64)
                                    for a in (centres, vels, omegas, radii))
-        if self.mapping.keeps(self._particles_lu[0], self._particles_lu[3]):
-            self._centres, self._vels, self._omegas = (
-                np.ascontiguousarray(a[self._src]) for a in self._particles_lu[:3])
-            return
-        self._src = row_order(centres)
+        keep = self.mapping.keeps(self._particles_lu[0], self._particles_lu[3])
+        if not keep:
+            self._src = row_order(centres)
         self._centres, self._vels, self._omegas, self._radii = (
             np.ascontiguousarray(a[self._src]) for a in self._particles_lu)
         self._acc = np.zeros((self._force_chunks(), len(centres), 6))
         self._particle_force = np.zeros((len(centres), 6))
-        map_spheres(self._centres, self._radii, self._period > 0, self._eps, self._ids)
-        self.mapping.mapped(self._particles_lu[0], self._particles_lu[3])
+        if not keep:
+            map_spheres(self._centres, self._radii, self._period > 0, self._eps, self._ids)
+            self.mapping.mapped(self._particles_lu[0], self._particles_lu[3])
 
     def _force_chunks(self):
         """Fixed number of z chunks for the force sums: reproducible for any thread count."""

@@ -58,14 +58,12 @@ def test_compressibility_list_rejects_non_positive_or_non_numbers(text, capsys):
 
 def test_info_reports_every_dependency_and_whether_openmp_loads(capsys):
     """``demlbm info --json`` on this machine, with the real LIGGGHTS library: everything
-    found (``make setup`` installs it all, libgomp1 included), so the kernels of a run
-    take numba's OpenMP layer (:mod:`coupler.threading_layer`)."""
+    found, as ``make setup`` installs it all, libgomp1 included, so that the kernels of a
+    run take numba's OpenMP layer (:mod:`coupler.threading_layer`)."""
     import json
-
-    from tests.coupler.test_threading_layer import expected_layer
 
     assert main(["info", "--json"]) == 0
     report = json.loads(capsys.readouterr().out)
     deps = report["dependencies"]
     assert {"numba", "mpi4py", "liggghts_library", "openmp_runtime"} <= set(deps)
-    assert deps["openmp_runtime"]["found"] == (expected_layer() == "omp")
+    assert report["ok"] and all(dep["found"] for dep in deps.values()), deps

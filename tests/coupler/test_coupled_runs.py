@@ -105,7 +105,7 @@ def test_fp32_lattice_gives_the_undrained_response_of_the_fp64_one(prepared, tmp
 def test_a_kept_mapping_changes_the_undrained_response_within_its_bound(prepared, tmp_path):
     """``[coupling] remap_distance = 1e-3`` against mapping at every step, same specimen and
     loading: fewer mappings than LBM steps, the fluid mass between the platens conserved as
-    tightly (2e-15), and p', q and the pore pressure within 1e-3 sigma_c (measured here 61
+    tightly (2e-15), and p', q and the pore pressure within 1e-3 sigma_c (measured here 60
     mappings in 282 steps and 6.9e-5 sigma_c; the demo to 1% strain, 6888 steps: at most
     1.3e-3 sigma_c, docs/lbm.md, Re-mapping)."""
     from coupler.undrained import run_undrained_biaxial
@@ -119,7 +119,7 @@ def test_a_kept_mapping_changes_the_undrained_response_within_its_bound(prepared
         _copy_specimen(base, config)
         runs[distance] = run_undrained_biaxial(config)
     every, kept = runs[0.0], runs[1e-3]
-    assert every["lattice_mappings"] == every["lbm_steps"] + 1
+    assert every["lattice_mappings"] == every["lbm_steps"]
     assert 1 < kept["lattice_mappings"] < every["lbm_steps"] / 2
     assert abs(kept["fluid_mass_change_rel"]) < 2e-15
     sigma_c = base.specimen.confining_stress

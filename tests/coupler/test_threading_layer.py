@@ -24,6 +24,7 @@ def expected_layer() -> str:
 
 
 def test_openmp_is_put_first_when_the_user_chose_no_order(monkeypatch):
+    # the order the environment and numba had is restored after the test (tests/conftest.py)
     monkeypatch.delenv(PRIORITY_VARIABLE, raising=False)
     monkeypatch.setattr(numba.config, "THREADING_LAYER_PRIORITY", ["tbb", "omp", "workqueue"])
     prefer_openmp()

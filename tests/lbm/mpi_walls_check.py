@@ -69,12 +69,15 @@ def platen_state(k, moved):
 
 
 def particles(k=0):
-    """The spheres at step ``k``: moved by ``k`` steps of their velocity."""
+    """The spheres at step ``k``: moved by ``k`` steps of their mean velocity, with
+    velocities and angular velocities that change from step to step."""
     rng = np.random.default_rng(11)
     n = len(SPHERES)
     v_lu = 4e-3 * rng.standard_normal((n, 3))
-    return ((SPHERES[:, :3] + v_lu * k + 0.5) * DX, UNITS.velocity_to_si(v_lu),
-            UNITS.angular_velocity_to_si(1e-3 * rng.standard_normal((n, 3))), SPHERES[:, 3] * DX)
+    omega_lu = 1e-3 * rng.standard_normal((n, 3))
+    swing = 1.0 + 0.3 * np.sin(0.2 * k + np.arange(n))[:, None]
+    return ((SPHERES[:, :3] + v_lu * k + 0.5) * DX, UNITS.velocity_to_si(v_lu * swing),
+            UNITS.angular_velocity_to_si(omega_lu * swing), SPHERES[:, 3] * DX)
 
 
 def initial_density():
@@ -156,6 +159,8 @@ def run_case(comm, dims, steps, scheme, precision, remap):
         out = {"dims": list(par.dims), "ranks": comm.Get_size(), "steps": steps,
                "scheme": scheme, "precision": precision, "remap_distance": remap,
                "mappings": par.mapping.mappings, "mappings_serial": ser.mapping.mappings,
+               "checkpoint_between_mappings": not np.array_equal(ckpt["mapped_centres"],
+                                                                 ckpt["centres"]),
                "rect_final": rect.tolist(), "rect_serial": ser._rect.tolist(),
                "rect_start": [int(v) for v in np.array(
                    [np.floor(PLATENS_LU[0]) + 1, np.ceil(PLATENS_LU[1]) - 1,

@@ -134,14 +134,14 @@ def test_in_place_fp32_platens_on_two_ranks_are_bit_identical_to_serial():
 
 def test_spheres_moving_under_a_kept_mapping_on_two_ranks_are_bit_identical_to_serial():
     """``remap_distance_lu`` (the coupled runs' ``[coupling] remap_distance``) on MPI: the
-    spheres move at every step, each rank keeps its mapping until a sphere has moved 0.02
-    cells, as the serial solver does, at the same steps; restarts bit-identical, from a
-    checkpoint taken between two mappings."""
+    spheres move at every step, with changing velocities, each rank keeps its mapping until
+    a sphere has moved 0.02 cells, as the serial solver does, at the same steps; restarts
+    bit-identical, from a checkpoint taken between two mappings."""
     (case,) = _launch(2, "--scheme", "aa", "--remap-distance", "0.02", "--steps", "202",
                       script=WALLS_SCRIPT)["cases"]
     assert case["populations_bitwise_equal"] and case["restart_bitwise_equal"], case
     assert case["serial_restart_max_abs_diff"] == 0.0, case
-    assert case["mappings"] == case["mappings_serial"], case
+    assert case["mappings"] == case["mappings_serial"] and case["checkpoint_between_mappings"]
     assert 10 < case["mappings"] < 101, case  # re-mapped, but not at every step
 
 

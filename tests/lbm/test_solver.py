@@ -59,27 +59,36 @@ def test_checkpoint_restart_continues_bit_identically(precision):
 def test_a_kept_mapping_is_that_of_centres_within_the_remap_distance(distance):
     """:class:`lbm.solids.MappingReuse`: two spheres moving 0.013 and 0.008 cells per call,
     remap distance 0.05 cells: the solver maps again exactly when a centre has moved 0.05 or
-    more from where it was last mapped (0: at every call). Between mappings, ``eps`` and
-    ``ids`` are those of the last mapped centres and the kernels take the current ones."""
+    more from where it was last mapped (0: at every call), or when a radius or the number
+    of particles changes. Between mappings, ``eps`` and ``ids`` are those of the last mapped
+    centres, and the kernels take the current centres, velocities and angular
+    velocities."""
     s = FluidSolver((24, 20, 12), UNITS, walls=False, remap_distance_lu=distance)
     start = np.array([[8.3, 10.1, 5.7], [16.2, 9.4, 6.1]])
     step = np.array([[0.013, 0.0, 0.0], [0.0, -0.004, 0.0069]])
     radii = np.array([3.2, 2.9])
-    last, mappings = None, s.mapping.mappings
-    for k in range(20):
-        s.set_particles((start + k * step + 0.5) * DX, np.zeros((2, 3)), np.zeros((2, 3)),
-                        radii * DX)
+    rng = np.random.default_rng(3)
+    last = None
+    calls = [(k, radii) for k in range(20)] + [(20, radii * [1.0, 1.01]), (21, radii[:1])]
+    for k, r in calls:
+        n = len(r)
+        vel, omega = rng.standard_normal((n, 3)) * 1e-3, rng.standard_normal((n, 3)) * 1e-4
+        s.set_particles((start[:n] + k * step[:n] + 0.5) * DX, UNITS.velocity_to_si(vel),
+                        UNITS.angular_velocity_to_si(omega), r * DX)
         given = s._particles_lu[0]
-        if last is None or (np.linalg.norm(given - last, axis=1) >= distance).any():
-            last, mappings = given.copy(), mappings + 1
-        assert s.mapping.mappings == mappings
+        if (last is None or len(last) != n or k == 20
+                or (np.linalg.norm(given - last, axis=1) >= distance).any()):
+            last = given.copy()
         np.testing.assert_array_equal(s.mapping.centres, last)
         eps, ids = np.zeros_like(s._eps), np.zeros_like(s._ids)
-        map_spheres(last[s._src], radii[s._src], np.ones(3, bool), eps, ids)
+        map_spheres(last[s._src], s._particles_lu[3][s._src], np.ones(3, bool), eps, ids)
         np.testing.assert_array_equal(s._eps, eps)
         np.testing.assert_array_equal(s._ids, ids)
-        np.testing.assert_array_equal(s._centres, given[s._src])
-    assert mappings == (21 if distance == 0.0 else 1 + 5)
+        for kernel, yours in zip((s._centres, s._vels, s._omegas), s._particles_lu[:3],
+                                 strict=True):
+            np.testing.assert_array_equal(kernel, yours[s._src])
+    # 20 calls at fixed radii: a mapping every 4 calls (0.013 x 4 >= 0.05), then 2 more
+    assert s.mapping.mappings == (len(calls) if distance == 0.0 else 5 + 2)
 
 
 def test_instability_names_step_cell_cause_and_fix():
