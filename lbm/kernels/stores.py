@@ -42,12 +42,24 @@ def empty_on_line(n, dtype):
 
 
 def full_on_line(shape, dtype, value):
-    """``np.full(shape, value, dtype)`` (C order) starting on a 64-byte line
-    (:func:`empty_on_line`): the lattice arrays, whose x rows are then whole lines when ``nx``
-    times the item size is a multiple of 64 B. Pull scheme at 160^3, one process: BGK / PSM
-    fp64 +3-4% / +2-6%, fp32 +6% / +12-15%; the solids arrays of the in-place PSM fp64 +2%."""
+    """``np.full(shape, value, dtype)`` (C order) starting on a 64-byte line, as
+    :func:`empty_on_line` places it: the lattice arrays, whose x rows are then whole lines
+    when ``nx`` times the item size is a multiple of 64 B. Pull scheme at 160^3, one process:
+    BGK / PSM fp64 +3-4% / +2-6%, fp32 +6% / +12-15%; the solids arrays of the in-place PSM
+    fp64 +2%.
+
+    Allocated by numpy, not inside a kernel: numpy asks the kernel for transparent huge
+    pages on large arrays (``madvise``), numba's allocator does not. On this machine (huge
+    pages on request only) the paper's lattice held none of its 724 MB of fp32 populations
+    and solid arrays in huge pages before, 718 MB after; its LBM step without the mapping
+    took 80.2-84.9 ms against 82.2-85.7 (eight alternating rounds in one process; the
+    lbmpy peer of the benchmark always had numpy's arrays)."""
     shape = tuple(int(n) for n in shape)
-    out = empty_on_line(int(np.prod(shape)), np.dtype(dtype)).reshape(shape)
+    n = int(np.prod(shape))
+    raw = np.empty(n + LINE_BYTES, dtype)  # LINE_BYTES elements: a line's worth of any type
+    line = LINE_BYTES // raw.itemsize
+    k = (line - (raw.ctypes.data % LINE_BYTES) // raw.itemsize) % line
+    out = raw[k:k + n].reshape(shape)
     out.fill(value)
     return out
 

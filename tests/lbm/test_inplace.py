@@ -131,12 +131,13 @@ def test_default_scheme_and_bad_scheme():
 def test_buffers_start_on_a_cache_line(dtype):
     """Invariant: the in-place buffer, every direction array in it, the kernels' row buffer and
     every row in it, the pull scheme's and the solids' arrays, and arrays of any size from
-    ``empty_on_line`` start on a 64-byte line (numpy starts large arrays 16 bytes in)."""
+    ``empty_on_line`` and ``full_on_line`` start on a 64-byte line (numpy starts large
+    arrays 16 bytes in)."""
     from numba import njit
 
     from lbm.kernels.intrinsics import LINE_BYTES
     from lbm.kernels.rows import NROW, S, row_buffer
-    from lbm.kernels.stores import empty_on_line
+    from lbm.kernels.stores import empty_on_line, full_on_line
 
     pops = InPlacePopulations((8, 6, 40), dtype)
     item = np.dtype(dtype).itemsize
@@ -145,6 +146,9 @@ def test_buffers_start_on_a_cache_line(dtype):
     for n in (1, 7, 1000, 40_000):  # small ones from the heap at varying offsets, large by mmap
         part = empty_on_line(n, np.dtype(dtype))
         assert part.ctypes.data % LINE_BYTES == 0 and part.size == n and part.dtype == dtype
+        whole = full_on_line((n, 3), dtype, 2)
+        assert whole.ctypes.data % LINE_BYTES == 0 and whole.shape == (n, 3)
+        assert whole.dtype == dtype and whole.flags.c_contiguous and (whole == 2).all()
     ob = njit(lambda like: row_buffer(like))(pops.buf)
     assert ob.dtype == dtype and ob.size == NROW * S
     assert ob.ctypes.data % LINE_BYTES == 0 and (S * item) % LINE_BYTES == 0
