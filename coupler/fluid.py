@@ -150,6 +150,11 @@ def make_solver(config: Config, units: UnitConverter, shape, origin, comm=None):
     return solver
 
 
+#: ``[coupling] remap_distance`` (cells) above which :func:`check_parameters` warns: the
+#: largest distance whose effect on a coupled run was measured
+REMAP_WARN = 1e-2
+
+
 def check_parameters(
     config: Config, units: UnitConverter, dem_dt: float, max_solid_speed: float
 ) -> list[str]:
@@ -186,6 +191,14 @@ def check_parameters(
             f"fewer than {MIN_CELLS_PER_DIAMETER:g}; drag is under-resolved (6 cells per "
             f"diameter: 6-14% low, docs/lbm.md); dx <= "
             f"{config.specimen.min_diameter / MIN_CELLS_PER_DIAMETER:.4e} m gives 6"
+        )
+    remap = config.coupling.remap_distance
+    if remap > REMAP_WARN:
+        notes.append(
+            f"[coupling] remap_distance = {remap:g}: the spheres the fluid sees may lag "
+            f"{remap:g} cells behind the particles; on the undrained demo 1e-2 changed the "
+            f"pore pressure by 1.3% of sigma_c and 1e-3 by 0.13% (docs/lbm.md, Re-mapping); "
+            f"{REMAP_WARN:g} or less is what was measured"
         )
     if dem_dt > config.timestep * (1 + 1e-12):
         raise ConfigError(

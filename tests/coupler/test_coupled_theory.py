@@ -88,3 +88,15 @@ def test_lattice_nodes_sit_at_the_same_place_in_the_specimen_for_any_final_strai
     assert ox + nx * dx >= walls[1] + spread + BEHIND_PLATEN_CELLS * dx - 1e-6 * dx
     assert cells_left < BEHIND_PLATEN_CELLS + spread / dx + 1.0 + 1e-6
     assert oz == 0.0 and oy + ny * dx >= walls[3] + BEHIND_PLATEN_CELLS * dx - 1e-6 * dx
+
+
+@pytest.mark.parametrize("distance, warned", [(0.0, False), (1e-2, False), (0.02, True)])
+def test_a_remap_distance_beyond_the_measured_ones_is_warned_about(distance, warned):
+    """``check_parameters`` warns, naming the key, when ``[coupling] remap_distance``
+    exceeds 1e-2 cells, the largest distance whose effect on a coupled run was measured."""
+    from coupler.config import config_from_dict
+    from coupler.fluid import check_parameters, fluid_units
+
+    config = config_from_dict({"coupling": {"remap_distance": distance}})
+    notes = check_parameters(config, fluid_units(config), config.timestep, 1e-6)
+    assert any("[coupling] remap_distance" in n for n in notes) == warned
