@@ -103,10 +103,9 @@ def collect_info() -> dict:
     deps["mpi_library"] = _mpi_library()
     deps["liggghts_library"] = _liggghts()
     deps["liggghts_executable"] = _liggghts_executable()
-    if deps["numba"]["found"]:
-        deps["openmp_runtime"] = _openmp_runtime()
     threads = None
     if deps["numba"]["found"]:
+        deps["openmp_runtime"] = _openmp_runtime()
         import numba
 
         threads = numba.config.NUMBA_NUM_THREADS

@@ -275,7 +275,8 @@ class MappingReuse:
         if (self.distance == 0.0 or self.centres is None
                 or centres.shape != self.centres.shape or not np.array_equal(radii, self.radii)):
             return False
-        moved = np.einsum("ij,ij->i", centres - self.centres, centres - self.centres)
+        step = centres - self.centres
+        moved = np.einsum("ij,ij->i", step, step)
         return not (moved.size and moved.max() >= self.distance * self.distance)
 
     def forget(self) -> None:

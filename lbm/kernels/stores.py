@@ -35,7 +35,13 @@ def empty_on_line(n, dtype):
     access straddles two lines. Measured in one process, in-place BGK fp64 at 160^3 on AVX2:
     119-141 MLUPS over row-buffer offsets of 0-48 bytes from the population buffer's, 120-134
     with both buffers where numpy and the heap put them, 154-156 with both on lines."""
-    raw = np.empty(n + LINE_BYTES, dtype)  # LINE_BYTES elements: a line's worth of any type
+    return on_line(np.empty(n + LINE_BYTES, dtype), n)
+
+
+@njit(**OPT)
+def on_line(raw, n):
+    """The ``n`` elements of ``raw`` (``n + LINE_BYTES`` long: a line's worth of any type to
+    spare) that start on a 64-byte line, as a view of ``raw``."""
     line = LINE_BYTES // raw.itemsize
     k = (line - line_offset(raw)) % line
     return raw[k:k + n]
@@ -56,10 +62,7 @@ def full_on_line(shape, dtype, value):
     lbmpy peer of the benchmark always had numpy's arrays)."""
     shape = tuple(int(n) for n in shape)
     n = int(np.prod(shape))
-    raw = np.empty(n + LINE_BYTES, dtype)  # LINE_BYTES elements: a line's worth of any type
-    line = LINE_BYTES // raw.itemsize
-    k = (line - (raw.ctypes.data % LINE_BYTES) // raw.itemsize) % line
-    out = raw[k:k + n].reshape(shape)
+    out = on_line(np.empty(n + LINE_BYTES, dtype), n).reshape(shape)
     out.fill(value)
     return out
 

@@ -65,14 +65,14 @@ def check_kill_and_restart(base, tmp_path, ranks: int) -> None:
     import pytest
 
     from tests.coupler.test_coupled_runs import _copy_specimen, coupled_config
-    from tests.coupler.test_threading_layer import expected_layer
+    from tests.coupler.test_threading_layer import expected_layers
 
     whole = coupled_config(base, run={"output_dir": str(tmp_path / "whole")})
     killed = coupled_config(base, run={"output_dir": str(tmp_path / "killed")})
     for cfg in (whole, killed):
         _copy_specimen(base, cfg)
     reference = run_biaxial(whole, tmp_path / "whole.toml", ranks)
-    assert reference["threading_layer"] in expected_layer().split(" or ")
+    assert reference["threading_layer"] in expected_layers()
     kill_after_first_checkpoint(killed, tmp_path / "killed.toml", ranks)
     resumed = run_biaxial(killed, tmp_path / "resumed.toml", ranks, "--restart")
     assert resumed["lbm_steps"] == reference["lbm_steps"]

@@ -10,17 +10,17 @@ import os
 import numba
 import pytest
 
-from coupler.threading_layer import PREFERRED_ORDER, PRIORITY_VARIABLE, prefer_openmp
+from coupler.threading_layer import PRIORITY_VARIABLE, prefer_openmp
 
 
-def expected_layer() -> str:
-    """The layer numba takes with OpenMP first: "omp" when its runtime loads, else one of
-    the fallbacks."""
+def expected_layers() -> tuple[str, ...]:
+    """The layers numba may take with OpenMP first: OpenMP when its runtime loads, else one
+    of the fallbacks."""
     try:
         importlib.import_module("numba.np.ufunc.omppool")
     except ImportError:
-        return "tbb or workqueue"
-    return "omp"
+        return ("tbb", "workqueue")
+    return ("omp",)
 
 
 def test_openmp_is_put_first_when_the_user_chose_no_order(monkeypatch):
@@ -29,7 +29,6 @@ def test_openmp_is_put_first_when_the_user_chose_no_order(monkeypatch):
     monkeypatch.setattr(numba.config, "THREADING_LAYER_PRIORITY", ["tbb", "omp", "workqueue"])
     prefer_openmp()
     assert numba.config.THREADING_LAYER_PRIORITY == ["omp", "tbb", "workqueue"]
-    assert PREFERRED_ORDER[0] == "omp"
     assert os.environ[PRIORITY_VARIABLE] == "omp tbb workqueue"  # inherited by MPI ranks
 
 
@@ -39,3 +38,4 @@ def test_a_users_own_order_is_kept(monkeypatch, order):
     monkeypatch.setattr(numba.config, "THREADING_LAYER_PRIORITY", order.split())
     prefer_openmp()
     assert numba.config.THREADING_LAYER_PRIORITY == order.split()
+    assert os.environ[PRIORITY_VARIABLE] == order
