@@ -6,12 +6,15 @@ platens move under particle plus fluid force, the fluid between them is compress
 the mean fluid stress on the platens (fluid normal force over platen area, averaged over
 the four) rises by ``du``: ``B = du / d sigma``.
 
-Steady-state criterion: every ``window`` (``STEADY_CROSSINGS`` acoustic crossing times of
-the specimen) the mean of the wall fluid stress over the window is compared with the
-previous window's; the response is steady when the two means differ by less than
-``STEADY_TOL`` x d sigma and the standard deviation within the window is below
-``STEADY_TOL`` x d sigma as well. The test stops there, or at ``[coupling]
-bvalue_max_time`` (then ``steady`` is false).
+Steady-state criterion: the wall fluid stress is averaged over windows of
+``STEADY_CROSSINGS`` acoustic crossing times of the specimen. The response is steady when
+the last ``STEADY_WINDOWS`` windows each have a standard deviation below ``STEADY_TOL`` x
+d sigma and each mean differs from the one before by less than that. One agreeing pair is
+not enough: the stress relaxes towards its end value with a time constant of about two
+window lengths (9 us on the demo specimen at beta = 2.4e-5), and the first window holds
+the rise and the overshoot, whose mean can fall close to the next one's by chance (the
+demo's B then read 0.690, against 0.660 at the end of a run held 68 us). The test stops
+there, or at ``[coupling] bvalue_max_time`` (then ``steady`` is false).
 
 The theory (Skempton 1954, :mod:`coupler.skempton`) uses the drained C_s that
 ``demlbm prepare`` measured on the same specimen with the same relative increment, and
@@ -43,6 +46,8 @@ STEADY_CROSSINGS = 4.0
 STEADY_TOL = 0.01
 """Relative (to d sigma) change of the window mean, and window standard deviation, of the
 wall fluid stress below which the response is steady."""
+STEADY_WINDOWS = 3
+"""Consecutive flat windows whose means agree that make the response steady."""
 RESULT_FILE = "bvalue.h5"
 
 
@@ -74,13 +79,14 @@ def run_bvalue(config: Config, beta: float, out: Path) -> dict:
     solid = run.solver.solid_fraction()[sl]
     area0 = platens.area
     start_stress = wall_fluid_stress(run)
+    start_pressure = run.solver.mean_pressure_si()
     platens.set_stress(NAMES, sigma_c + u0 + d_sigma)
 
     crossing = platens.width / run.units.cs
     window = max(int(STEADY_CROSSINGS * crossing / run.units.dt), 10)
     max_steps = int(config.coupling.bvalue_max_time / run.units.dt)
-    times, stresses, pores = [], [], []
-    previous_mean, steady = None, False
+    times, stresses, windows = [], [], []
+    steady = False
     with tqdm(total=max_steps, desc=f"B-value beta={beta:.3g}", file=sys.stderr,
               leave=False) as bar:
         while run.solver.step_count < max_steps:
@@ -91,16 +97,13 @@ def run_bvalue(config: Config, beta: float, out: Path) -> dict:
                 chunk.append(value)
                 times.append(platens.time)
                 stresses.append(value)
-            pores.append(run.solver.mean_pressure_si())
             bar.update(window)
-            mean, spread = float(np.mean(chunk)), float(np.std(chunk))
-            bar.set_postfix_str(f"B so far {(mean - start_stress) / d_sigma:.3f}")
-            if previous_mean is not None and abs(mean - previous_mean) < STEADY_TOL * d_sigma \
-                    and spread < STEADY_TOL * d_sigma:
+            windows.append((float(np.mean(chunk)), float(np.std(chunk))))
+            bar.set_postfix_str(f"B so far {(windows[-1][0] - start_stress) / d_sigma:.3f}")
+            if is_steady(windows, STEADY_TOL * d_sigma):
                 steady = True
                 break
-            previous_mean = mean
-    b_measured = (mean - start_stress) / d_sigma
+    b_measured = (windows[-1][0] - start_stress) / d_sigma
     rho_after = run.solver.density_lu()[sl]
     n_lattice = lattice_fluid_fraction(rho_before, rho_after, solid)
     porosity_2d = float(attrs["porosity"])
@@ -113,7 +116,7 @@ def run_bvalue(config: Config, beta: float, out: Path) -> dict:
         "steady": steady, "porosity_2d": porosity_2d, "porosity_3d": porosity_3d,
         "fluid_fraction_lattice": n_lattice, "C_s": c_s, "stress_increment": d_sigma,
         "volumetric_strain": 1.0 - platens.area / area0,
-        "pore_pressure_increment": float(pores[-1] - pores[0]) if pores else float("nan"),
+        "pore_pressure_increment": run.solver.mean_pressure_si() - start_pressure,
         "fluid_mass_change_rel": run.fluid_row()["fluid_mass_change_rel"],
         "lbm_steps": run.solver.step_count, "tau": run.units.tau,
     }
@@ -126,6 +129,16 @@ def run_bvalue(config: Config, beta: float, out: Path) -> dict:
         g.attrs.update(row)
     run.close()
     return row
+
+
+def is_steady(windows: list[tuple[float, float]], tolerance: float) -> bool:
+    """Whether the last ``STEADY_WINDOWS`` of ``windows`` (mean, standard deviation of the
+    wall fluid stress, Pa) are flat and agree: every standard deviation, and every change of
+    the mean from one of them to the next, below ``tolerance`` (Pa)."""
+    if len(windows) < STEADY_WINDOWS:
+        return False
+    means, spreads = np.array(windows[-STEADY_WINDOWS:]).T
+    return bool(np.all(spreads < tolerance) and np.all(np.abs(np.diff(means)) < tolerance))
 
 
 def run_bvalue_sweep(config: Config, compressibilities=None) -> dict:

@@ -401,13 +401,19 @@ def _final_equilibrium(run: DemRun) -> tuple[dict[str, float], dict, np.ndarray]
 
 
 def drained_compressibility(run: DemRun) -> float:
-    """C_s = (dV/V) / d sigma' (1/Pa) for the isotropic increment of the config (stage 4)."""
+    """C_s = (dV/V) / d sigma' (1/Pa) for the isotropic increment of the config (stage 4).
+
+    ``d sigma'`` is the change of the mean platen stress that was reached, not the one asked
+    for: equilibrium accepts every platen within 1% of its target, a fifth of a 5%
+    increment (on the demo specimen 2.587 Pa were reached for 2.5 asked, which made C_s
+    3.5% high)."""
     s = run.config.specimen
     area0 = run.platens.area
+    before, _, _ = run.measure()
     increment = s.compressibility_increment_rel * s.confining_stress
     run.platens.set_stress(NAMES, s.confining_stress + increment)
-    equilibrate(run, "drained increment (C_s)")
-    return (area0 - run.platens.area) / area0 / increment
+    after = equilibrate(run, "drained increment (C_s)")
+    return (area0 - run.platens.area) / area0 / (after["wall_p"] - before["wall_p"])
 
 
 def load_specimen(config: Config) -> tuple[sp.Packing, Path, dict]:

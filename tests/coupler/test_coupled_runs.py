@@ -22,7 +22,7 @@ def coupled_config(base, **changes):
         "run": {"output_dir": base.run.output_dir, "seed": base.run.seed},
         "specimen": {"n_particles": base.specimen.n_particles},
         "fluid": {"compressibility": 2.4e-5},
-        "coupling": {"bvalue_max_time": 2.5e-5, "checkpoint_interval": 100},
+        "coupling": {"bvalue_max_time": 4e-5, "checkpoint_interval": 100},
         "biaxial": {"axial_strain_final": 0.002, "snapshot_strains": [0.0],
                     "sample_strain": 5e-4, "inertial_number": 1e-2},
     }
@@ -34,8 +34,8 @@ def coupled_config(base, **changes):
 def test_bvalue_matches_skempton_with_the_lattice_fluid_fraction(prepared):
     """B within 5% of Skempton's B counting the fluid the lattice really holds.
 
-    5% is the issue's target; measured here 1-2% (the remaining gap is the servo's
-    residual error and the steady-state tolerance, 1% of d sigma)."""
+    5% is the issue's target; measured here 0.771 against 0.792 (-2.6%), steady after 9
+    windows (32 us) as the wall stress relaxed by 0.6 of its change per window."""
     from coupler.bvalue import run_bvalue_sweep
 
     config = coupled_config(prepared[0])
@@ -60,8 +60,9 @@ def test_undrained_biaxial_conserves_fluid_mass_and_raises_pore_pressure(prepare
     for key in ("mode", "particles", "porosity", "area_change_rel", "p_final", "q_final",
                 "stress_agreement_rel", "inertial_number", "wall_clock_s", "output", "beta",
                 "B", "pore_pressure_initial", "pore_pressure_final", "lbm_steps",
-                "step_time_split"):
+                "step_time_split", "confining_stress_error_max"):
         assert key in s
+    assert 0.0 <= s["confining_stress_error_max"] < 10.0
     with h5py.File(s["output"], "r") as h5:
         ts = h5["timeseries"]
         assert len(ts["pore_pressure"]) == len(ts["axial_strain"]) >= 4
