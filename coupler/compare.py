@@ -5,7 +5,8 @@ compressibility (a result file already there is reused only when it is complete,
 from the specimen now in the output directory, and with the configuration of now:
 :func:`reusable`), then draws side by side: the stress
 paths with a marker every 0.5 % strain (Figs. 5a, 6), the stress ratio (Figs. 5b, 7),
-the pore pressure (Fig. 10), and, at the last snapshot, the particle velocity
+the pore pressure (Fig. 10; with DEM-CV's equivalent pore pressure, :func:`cv_pore_pressure`,
+which the paper does not draw), and, at the last snapshot, the particle velocity
 fluctuations (Fig. 8) and particle stresses (Fig. 9) with the computed shear bands.
 It also reports the largest difference in q between DEM-LBM and DEM-CV below 4 %
 strain, normalised by DEM-CV's q there (the comparison of the paper's Fig. 5).
@@ -57,6 +58,14 @@ def q_difference(coupled: Result, cv: Result, upto: float = SMALL_STRAIN) -> flo
     return float(np.max(np.abs(q_c[keep] - reference)) / scale)
 
 
+def cv_pore_pressure(cv: Result) -> np.ndarray:
+    """DEM-CV's equivalent pore pressure, Pa: ``sigma_c - sigma'_xx``, the confining stress
+    less the side platens' stress. In an undrained test at constant total confining stress
+    the pore pressure is what the lateral effective stress has lost; a constant-volume
+    test holds the volume instead, and this is the pore pressure that would have held it."""
+    return float(cv.attrs["confining_stress"]) - cv.timeseries["wall_sxx"]
+
+
 def run_comparison(config: Config, compressibilities=None) -> dict:
     """DEM-CV and DEM-LBM at each compressibility (default: ``[fluid]``'s), figures, summary."""
     start = time.perf_counter()
@@ -78,7 +87,8 @@ def run_comparison(config: Config, compressibilities=None) -> dict:
              "axial_strain": float(r.timeseries["axial_strain"][-1])}
             for beta, r in coupled.items()]
     print(format_comparison(rows), file=sys.stderr)
-    return {"mode": "compare", "cv": str(cv_path), "results": rows,
+    return {"mode": "compare", "cv": str(cv_path),
+            "cv_pore_pressure_final": float(cv_pore_pressure(cv)[-1]), "results": rows,
             "figures": [str(f) for f in figures], "wall_clock_s": time.perf_counter() - start}
 
 
@@ -110,6 +120,8 @@ def draw_comparison(cv: Result, coupled: dict, out_dir: Path) -> list[Path]:
     fig, (ax_path, ax_ratio, ax_u) = plt.subplots(1, 3, figsize=(15, 4.3))
     draw_stress_path(ax_path, cv, "DEM-CV")
     draw_stress_ratio(ax_ratio, cv, "DEM-CV")
+    ax_u.plot(100 * cv.timeseries["axial_strain"], cv_pore_pressure(cv), "k--",
+              label="DEM-CV equivalent, sigma_c - sigma'_xx")
     for beta, result in coupled.items():
         label = f"DEM-LBM beta={beta:.3g}"
         draw_stress_path(ax_path, result, label)

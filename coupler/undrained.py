@@ -48,6 +48,10 @@ MAX_OVERLAP_REL = 0.05
 """Mean overlap / diameter above which the run stops: the contacts are exploding."""
 NONUNIFORM_PORE_PRESSURE = 0.1
 """Axial minus lateral pore pressure, as a fraction of sigma_c, above which a run warns."""
+CONFINING_STRESS_TOLERANCE = 0.05
+"""Largest departure of a side platen's total stress from its target, as a fraction of
+sigma_c, above which a run warns: the side platens no longer hold the paper's boundary
+condition (constant total confining stress)."""
 
 
 def result_path(config: Config, beta: float) -> Path:
@@ -173,6 +177,8 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
         recorder.pending = recorder.pending[progress.get("snapshots", 0):]
         samples = progress.get("samples", 0)
         first = progress.get("first")
+        confining_error = progress.get("confining_error", 0.0)
+        confining_target = sigma_c + run.initial_pore_pressure
         next_sample = progress.get("next_sample", 0.0)
         while True:
             tick = time.perf_counter()
@@ -185,6 +191,8 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
                     h5.write_fluid_field(fluid_midplane(run), row["axial_strain"])
                 samples += 1
                 first = first or {k: row[k] for k in ("pore_pressure", "p", "q")}
+                confining_error = max(confining_error, confining_stress_error(
+                    row, confining_target, sigma_c))
                 next_sample = strain + b.sample_strain
                 rate = run.stepper.timer.steps_per_second()
                 recorder.bar.set_postfix_str(
@@ -196,14 +204,17 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
             if run.solver.step_count % config.coupling.checkpoint_interval == 0:
                 run.checkpoint(ckpt, {"samples": samples, "next_sample": next_sample,
                                       "snapshots": len(b.snapshot_strains)
-                                      - len(recorder.pending), "first": first})
+                                      - len(recorder.pending), "first": first,
+                                      "confining_error": confining_error})
             run.stepper.timer.total += time.perf_counter() - tick
         recorder.close()
         last = recorder.last
         if writer:
             warn_nonuniform_pore_pressure(last, float(config.specimen.confining_stress))
+            warn_confining_stress(confining_error)
         summary = _summary(config, run, first, last, beta, specimen_attrs,
                            time.perf_counter() - wall_start, out)
+        summary["confining_stress_error_max"] = confining_error
         h5.write_walls(NAMES, list(platens.walls))
         h5.write_summary(summary)
     run.close()
@@ -248,6 +259,24 @@ def warn_nonuniform_pore_pressure(row: dict, confining_stress: float) -> None:
               "seepage forces add to q (the gap falls about as I^0.7, docs/status.md); "
               "lower [biaxial] inertial_number / platen_velocity",
               file=sys.stderr)
+
+
+def confining_stress_error(row: dict, target: float, sigma_c: float) -> float:
+    """Largest departure of the side platens' total stress (particles + fluid) in a sample
+    ``row`` from ``target``, as a fraction of ``sigma_c``."""
+    return max(abs(row[f"total_stress_{n}"] - target) for n in ("left", "right")) / sigma_c
+
+
+def warn_confining_stress(error: float) -> None:
+    """Warn when a side platen's total stress left its target by more than
+    ``CONFINING_STRESS_TOLERANCE`` of sigma_c in some sample."""
+    if error > CONFINING_STRESS_TOLERANCE:
+        print(f"warning: the side platens' total stress departed from the confining stress "
+              f"by up to {error:.2f} of sigma_c (tolerance {CONFINING_STRESS_TOLERANCE}): "
+              "their servo cannot follow the fluid-stiffened specimen at this loading rate, "
+              "so the test is not at constant total confining stress (the paper's boundary "
+              "condition); lower [biaxial] inertial_number / platen_velocity (within 5% over "
+              "the first 0.2% of strain at I = 1e-3 on the demo specimen)", file=sys.stderr)
 
 
 def measured_b(config: Config, beta: float) -> float:
