@@ -81,6 +81,8 @@ class InPlacePopulations:
         :class:`lbm.parallel.ParallelFluid`). ``platens``: None, or ``(rect, xwall, vw,
         wacc)`` as in :func:`lbm.walls.wall_step`; then ``bulk`` is the interior of the fluid
         rectangle, and :func:`lbm.inplace_walls.inplace_wall_step` updates its perimeter.
+        ``stats`` (nz, 3) out: the statistics of the instability check over the cells of
+        ``bulk`` and the perimeter (:func:`lbm.kernels.bgk.bgk_step`).
         """
         nz, ny, nx = self.shape
         odd = not self.streamed
@@ -100,7 +102,7 @@ class InPlacePopulations:
         if platens is not None:
             inplace_wall_step(self.buf, nz, ny, nx, odd, self._rho_perimeter, cells, slots,
                               walled, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels,
-                              omegas, period, acc, wacc)
+                              omegas, period, acc, wacc, stats)
         self.streamed = not self.streamed
 
     def view(self):

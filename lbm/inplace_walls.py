@@ -130,12 +130,12 @@ def perimeter_densities(buf, nz, ny, nx, streamed, cells, slots, rho):
 @njit(cache=True, fastmath=FASTMATH, _nrt=False)
 def _update_plane(buf, odd, rho, z, nz, ny, nx, cells, slots, walled, rect, xwall, vw, tau,
                   omega_m, eps, ids, centres, vels, omegas, period, pulled, mom, sol, out, acc,
-                  chunk, wacc):
+                  chunk, wacc, st):
     """The perimeter cells ``cells`` of plane ``z``: gather with bounce-back, collide
-    (:func:`lbm.walls.collide_gathered_row`, forces into ``acc[chunk]``), store for the next
-    step. Each cell stores only into slots it read itself, so gathering the whole plane first
-    is race-free. Compiled without reference counting, as :func:`lbm.walls.wall_step`'s
-    plane function (see there).
+    (:func:`lbm.walls.collide_gathered_row`, forces into ``acc[chunk]``, statistics into
+    ``st``), store for the next step. Each cell stores only into slots it read itself, so
+    gathering the whole plane first is race-free. Compiled without reference counting, as
+    :func:`lbm.walls.wall_step`'s plane function (see there).
 
     Slots (``slots`` of :func:`perimeter_links`, ``-q`` the direction opposite ``q``): the
     incoming ``q`` is ``C_q`` of the neighbour ``x - e_q``, which in an odd step sits in
@@ -168,7 +168,7 @@ def _update_plane(buf, odd, rho, z, nz, ny, nx, cells, slots, walled, rect, xwal
                 pulled[q, k] = buf[src]
         pore_pressure_books(eps, z, y, x, rect, xwall, rho[z, y, x], wacc)
     collide_gathered_row(pulled, z, cells, n, tau, omega_m, eps, ids, centres, vels, omegas,
-                         period, mom, sol, acc, chunk, out)
+                         period, mom, sol, acc, chunk, out, st)
     for k in range(n):
         for q in range(Q):
             buf[_own_slot(slots, k, q, odd, bases)] = out[q, k]
@@ -176,21 +176,22 @@ def _update_plane(buf, odd, rho, z, nz, ny, nx, cells, slots, walled, rect, xwal
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
 def inplace_wall_step(buf, nz, ny, nx, odd, rho, cells, slots, walled, rect, xwall, vw, tau,
-                      omega_m, eps, ids, centres, vels, omegas, period, acc, wacc):
+                      omega_m, eps, ids, centres, vels, omegas, period, acc, wacc, stats):
     """Update the perimeter cells ``cells`` of the fluid rectangle ``rect`` (with their link
     table ``slots``, ``walled`` of :func:`perimeter_links`) in an odd or even in-place step
     (after :func:`lbm.kernels.inplace.inplace_step` on the interior, with the same ``acc``
-    chunks). ``rho`` from :func:`perimeter_densities` before the step; ``wacc`` (nz, 4, 6)
-    out, and the other parameters, as in :func:`lbm.walls.wall_step`."""
+    chunks and ``stats``, to which the perimeter cells' statistics are added). ``rho`` from
+    :func:`perimeter_densities` before the step; ``wacc`` (nz, 4, 6) out, ``stats`` (nz, 3)
+    in/out, and the other parameters, as in :func:`lbm.walls.wall_step`."""
     n = len(cells)
     wacc[:] = 0.0
     nchunk = acc.shape[0]
     for c in prange(nchunk):
         pulled = np.empty((Q, n))
-        mom = np.empty((5, n))
+        mom = np.empty((6, n))
         sol = np.empty((9, n))
         out = np.empty((Q, n), buf.dtype)
         for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
             _update_plane(buf, odd, rho, z, nz, ny, nx, cells, slots, walled, rect, xwall, vw,
                           tau, omega_m, eps, ids, centres, vels, omegas, period, pulled, mom,
-                          sol, out, acc, c, wacc[z])
+                          sol, out, acc, c, wacc[z], stats[z])

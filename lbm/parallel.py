@@ -25,8 +25,10 @@ One step
    :func:`lbm.kernels.psm.psm_step`) runs on the local array. Its periodic wrap pulls
    wrong data only into the ghost layers, which step 1 refreshes before they are read.
 3. Optional body force, swap, global instability check (``Allreduce`` of the per-plane
-   statistics, every ``check_every`` steps; ghost rows take part, they only hold
-   collided mixtures of valid populations).
+   statistics, every ``check_every`` steps). The kernels fold the statistics of the owned
+   fluid cells only (the ``box`` of the bulk kernel and the owned perimeter cells), never
+   the ghost layers, whose periodic wrap pulls wrong data; a rank that owns no fluid cells
+   contributes nothing.
 
 Every owned cell does exactly the arithmetic of the serial solver, so the fluid is
 bit-identical to :class:`lbm.solver.FluidSolver` (measured: ``tests/lbm/test_parallel.py``).
@@ -57,7 +59,7 @@ Every rank receives all particles (same SI arrays on every rank: the DEM side ho
 anyway). A rank maps the periodic images of the particles that reach its block *including
 its ghost layers*, in local coordinates (``centre - block offset``, no minimum image on
 decomposed axes: each image carries its own centre, so torque arms are exact). Forces are
-summed only over the rank's owned cells (the kernel's ``force_box``), image sums are
+summed only over the rank's owned cells (the kernel's ``box``), image sums are
 folded back into their particle, and one ``Allreduce`` (when the forces are read, so a
 collective call) gives every rank the full force and torque: a particle straddling a face
 gets every cell once, never twice. The reduction order differs from the serial one, so
@@ -483,11 +485,10 @@ class ParallelFluid(PlatenMotion):
                 self.exchange(self._inplace.view(), mode="aa_forward")
             t0 = time.perf_counter()
             if self.scheme == "pull":
-                collide_stream(self, self.n_particles > 0,
-                               self._force_box() if self.n_particles else None,
+                collide_stream(self, self.n_particles > 0, self._bulk_box(),
                                self._rect - self._shift)
             else:
-                collide_stream_in_place(self, self._force_box(), self._rect - self._shift)
+                collide_stream_in_place(self, self._bulk_box(), self._rect - self._shift)
             ts["kernel"] += time.perf_counter() - t0
             if odd:
                 self.exchange(self._inplace.view(), mode="aa_reverse")
@@ -526,10 +527,11 @@ class ParallelFluid(PlatenMotion):
             self.time_split["forces"] += time.perf_counter() - t0
         return self._particle_force
 
-    def _force_box(self):
-        """``x0, x1, y0, y1`` (local) of the cells whose forces the bulk kernel sums (and all
-        the in-place bulk kernel updates): the owned cells inside the fluid rectangle's
-        interior (the perimeter is the wall pass's, as in :class:`lbm.solver.FluidSolver`)."""
+    def _bulk_box(self):
+        """``x0, x1, y0, y1`` (local) of the cells the bulk kernel answers for (forces,
+        statistics, and all the in-place bulk kernel updates): the owned cells inside the
+        fluid rectangle's interior (the perimeter is the wall pass's, as in
+        :meth:`lbm.solver.FluidSolver._bulk_box`); never a ghost cell."""
         nx, ny, _ = self.shape
         i0, i1, j0, j1 = self._rect
         box = np.array([i0 + 1, i1, j0 + 1, j1]) if self.walls else np.array([0, nx, 0, ny])
@@ -567,10 +569,12 @@ class ParallelFluid(PlatenMotion):
             self._inplace.assign(f, streamed=self._inplace.streamed)
 
     def _check(self):
-        """Global instability check; every rank raises if any rank's statistics are bad."""
+        """Global instability check; every rank raises if any rank's statistics are bad (a
+        rank's statistics and the cell it names are its owned fluid cells', the cell in
+        global indices)."""
         from mpi4py import MPI
         st = self._stats
-        finite = bool(np.isfinite(st).all())
+        finite = bool(np.isfinite(st[:, 2]).all())
         mine = np.array([-st[:, 0].min() if finite else np.inf,
                          st[:, 1].max() if finite else np.inf, 0.0 if finite else 1.0])
         glob = np.empty(3)
@@ -578,7 +582,8 @@ class ParallelFluid(PlatenMotion):
         rmin, u2max, bad = -glob[0], glob[1], glob[2]
         if bad == 0.0 and rmin > 0.0 and u2max <= (self.mach_limit**2) * CS2:
             return
-        check_stats(st, self.step_count, self.mach_limit, self._populations)   # raises here
+        check_stats(st, self.step_count, self.mach_limit, self._populations,  # raises here
+                    self.fluid_cells(), (0, self._shift[2], self._shift[0]))
         raise LatticeInstability(f"step {self.step_count}: the lattice became unstable on "
                                  f"another rank (rank {self.rank} is clean)")
 

@@ -8,7 +8,9 @@ ny, nz)`` cells, its lower corner at ``origin`` (m); cell ``(i, j, k)`` has its 
 One :meth:`FluidSolver.step`: bulk fused collide-stream (PSM where particles are, BGK
 elsewhere; Eqs. 11-24) -> platen bounce-back pass (:mod:`lbm.walls`) -> optional body
 force -> swap -> platens advance by ``velocity * dt`` (covering / uncovering cells) ->
-instability check. Forces on particles and platens are those of the last step.
+instability check (:func:`lbm.diagnostics.check_stats`, on the statistics the bulk kernel and
+the platen pass fold from the fluid cells, the fluid rectangle: never from the cells inside
+the platens). Forces on particles and platens are those of the last step.
 
 Two storage schemes compute the same steps (to rounding): two grids with the pull kernels
 of :mod:`lbm.kernels.bgk` / :mod:`lbm.kernels.psm`, and one grid advanced in place by the AA
@@ -99,23 +101,26 @@ def particles_to_lu(units, origin, positions, velocities, omegas, radii, shape, 
             units.angular_velocity_to_lu(om), rad_lu)
 
 
-def collide_stream(lattice, solids: bool, force_box, rect) -> None:
+def collide_stream(lattice, solids: bool, bulk, rect) -> None:
     """One step of :class:`FluidSolver` or :class:`lbm.parallel.ParallelFluid` on its local
     arrays: the fused collide-and-stream (PSM with ``solids``, Eqs. 20-24, else BGK, Eq. 13),
     the moving platens (rectangle ``rect`` in local cells), the body force, the swap of ``f``
-    and ``g``.  Particle forces are summed over ``force_box`` cells into ``lattice._acc``."""
+    and ``g``. Particle forces are summed into ``lattice._acc`` and the statistics of the
+    instability check into ``lattice._stats`` over the ``bulk`` cells (``x0, x1, y0, y1``: the
+    owned interior of the fluid rectangle, all owned cells without platens) and the perimeter
+    cells of ``lattice._window``."""
     tau = lattice.units.tau
     if solids:
         psm_step(lattice._f, lattice._g, tau, lattice._omega_m, lattice._eps, lattice._ids,
-                 lattice._centres, lattice._vels, lattice._omegas, lattice._period, force_box,
+                 lattice._centres, lattice._vels, lattice._omegas, lattice._period, bulk,
                  lattice._acc, lattice._stats)
     else:
-        bgk_step(lattice._f, lattice._g, 1.0 / tau, lattice._omega_m, lattice._stats)
+        bgk_step(lattice._f, lattice._g, 1.0 / tau, lattice._omega_m, bulk, lattice._stats)
     if lattice.walls:
         wall_step(lattice._f, lattice._g, rect, "x" in lattice.walls, lattice._wall_velocity(),
                   tau, lattice._omega_m, lattice._eps, lattice._ids, lattice._centres,
                   lattice._vels, lattice._omegas, lattice._period, lattice._acc, lattice._wacc,
-                  lattice._window)
+                  lattice._window, lattice._stats)
     if lattice._body_force.any():
         add_body_force(lattice._g, body_force_increments(lattice._body_force))
     lattice._f, lattice._g = lattice._g, lattice._f
@@ -124,7 +129,7 @@ def collide_stream(lattice, solids: bool, force_box, rect) -> None:
 def collide_stream_in_place(lattice, bulk, rect) -> None:
     """The in-place twin of :func:`collide_stream` (``lattice._inplace``, :mod:`lbm.inplace`):
     the bulk kernel on the ``bulk`` cells (the interior of the fluid rectangle, where it also
-    sums the particle forces), the platens' perimeter pass on the cells of
+    sums the particle forces and the statistics), the platens' perimeter pass on the cells of
     ``lattice._window``, the body force."""
     platens = (rect, "x" in lattice.walls, lattice._wall_velocity(),
                lattice._wacc) if lattice.walls else None
@@ -294,10 +299,10 @@ class FluidSolver(PlatenMotion):
         with threads_for(nx * ny * nz):
             self._step(n)
 
-    def _force_box(self):
-        """``x0, x1, y0, y1``: the cells whose particle forces the bulk kernel sums (the
-        interior of the fluid rectangle; its perimeter is the wall pass's), which are also
-        all the in-place bulk kernel updates."""
+    def _bulk_box(self):
+        """``x0, x1, y0, y1``: the cells the bulk kernel answers for (the interior of the
+        fluid rectangle; its perimeter is the wall pass's): it sums their particle forces and
+        statistics, and in place updates only them."""
         nx, ny, _ = self.shape
         i0, i1, j0, j1 = self._rect
         if not self.walls:
@@ -309,9 +314,9 @@ class FluidSolver(PlatenMotion):
         for _ in range(n):
             t0 = time.perf_counter()
             if self.scheme == "aa":
-                collide_stream_in_place(self, self._force_box(), self._rect)
+                collide_stream_in_place(self, self._bulk_box(), self._rect)
             else:
-                collide_stream(self, len(self._centres) > 0, self._force_box(), self._rect)
+                collide_stream(self, len(self._centres) > 0, self._bulk_box(), self._rect)
             t1 = time.perf_counter()
             self.time_split["kernel"] += t1 - t0
             self._particle_force[self._src] = self._acc.sum(axis=0)
@@ -319,7 +324,8 @@ class FluidSolver(PlatenMotion):
                 self._book_wall_step(self._wacc.sum(axis=0))
             self.time_split["forces"] += time.perf_counter() - t1
             self.step_count += 1
-            check_stats(self._stats, self.step_count, self.mach_limit, self._populations)
+            check_stats(self._stats, self.step_count, self.mach_limit, self._populations,
+                        self.fluid_cells())
 
     # ---- results --------------------------------------------------------------------------
     def particle_forces_si(self):

@@ -42,7 +42,7 @@ import numpy as np
 from numba import njit, prange
 
 from lbm.kernels import FASTMATH
-from lbm.kernels.rows import collide_psm_row, moments_row, solid_row
+from lbm.kernels.rows import collide_psm_row, fold_stats, moments_row, solid_row
 from lbm.lattice import OPP, E, Q, W
 
 
@@ -213,10 +213,12 @@ def pore_pressure_books(eps, z, y, x, rect, xwall, rho_w, wacc):
 
 @njit(cache=True, fastmath=FASTMATH, _nrt=False)
 def collide_gathered_row(buf, z, cells, n, tau, omega_m, eps, ids, centres, vels, omegas,
-                         period, mom, sol, acc, chunk, out):
+                         period, mom, sol, acc, chunk, out, st):
     """Collide the gathered incoming populations ``buf[:, :n]`` of the perimeter cells
     ``cells[:n]`` (``y, x``) of plane ``z`` into ``out[:, :n]``, with the forces of the
-    particles that cover them into ``acc[chunk]``.
+    particles that cover them into ``acc[chunk]``, and fold their statistics into the plane's
+    ``st`` (3,) (:func:`lbm.kernels.rows.fold_stats`, after the bulk kernel's; the
+    pre-collision moments ``mom`` (6, n), the same quantity as the bulk's).
 
     One call per plane, so that the row functions' loops run over all its perimeter cells,
     not over the one or two cells of a row next to the x platens. Every cell takes the PSM
@@ -224,13 +226,15 @@ def collide_gathered_row(buf, z, cells, n, tau, omega_m, eps, ids, centres, vels
     must not depend on the other cells of its list, which differ between a serial lattice and
     its blocks on MPI ranks (``tests/lbm/mpi_walls_check.py``: bit-identical along y)."""
     moments_row(buf, n, mom)
+    m = mom.shape[1]
+    fold_stats(mom.reshape(-1), 4 * m, 5 * m, n, st)
     solid_row(eps, ids, z, cells, n, mom, tau, centres, vels, omegas, period, sol, acc, chunk)
     collide_psm_row(buf, n, mom, sol, 1.0 / tau, omega_m, out)
 
 
 @njit(cache=True, fastmath=FASTMATH, _nrt=False)
 def _update_plane(f, g, z, cells, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels, omegas,
-                  period, buf, mom, sol, out, acc, chunk, wacc):
+                  period, buf, mom, sol, out, acc, chunk, wacc, st):
     """The perimeter cells ``cells`` of plane ``z``: gather from ``f`` with bounce-back,
     collide, write to ``g``. Compiled without reference counting: its atomic increments,
     at every call of a helper that takes arrays, each waited for the loads before it, which
@@ -239,7 +243,7 @@ def _update_plane(f, g, z, cells, rect, xwall, vw, tau, omega_m, eps, ids, centr
     for k in range(n):
         _gather_cell_walls(f, z, cells[k, 0], cells[k, 1], k, rect, xwall, vw, eps, buf, wacc)
     collide_gathered_row(buf, z, cells, n, tau, omega_m, eps, ids, centres, vels, omegas,
-                         period, mom, sol, acc, chunk, out)
+                         period, mom, sol, acc, chunk, out, st)
     for k in range(n):
         for q in range(Q):
             g[q, z, cells[k, 0], cells[k, 1]] = out[q, k]
@@ -247,12 +251,13 @@ def _update_plane(f, g, z, cells, rect, xwall, vw, tau, omega_m, eps, ids, centr
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
 def wall_step(f, g, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels, omegas, period, acc,
-              wacc, window):
+              wacc, window, stats):
     """Redo the update of the perimeter cells of the fluid rectangle with the platens.
 
-    Call after the bulk kernel of the same step (same ``f``, ``g``, ``acc``; forces of
-    the perimeter cells are added to ``acc[chunk]`` with the chunks of
-    :func:`lbm.kernels.psm.psm_step`).
+    Call after the bulk kernel of the same step (same ``f``, ``g``, ``acc``, ``stats``; forces
+    of the perimeter cells are added to ``acc[chunk]`` with the chunks of
+    :func:`lbm.kernels.psm.psm_step`, their statistics to ``stats[z]``, which the bulk kernel
+    has set from the interior: the two together cover the fluid rectangle).
 
     Parameters
     ----------
@@ -271,6 +276,9 @@ def wall_step(f, g, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels, omeg
     window : (4,) int64
         ``x0, x1, y0, y1``: only perimeter cells with ``x0 <= x < x1``, ``y0 <= y < y1`` are
         updated (the whole array on one process, the owned cells of a block otherwise).
+    stats : (nz, 3) float64, in/out
+        The bulk kernel's statistics of this step (:func:`lbm.kernels.bgk.bgk_step`); the
+        perimeter cells' are folded in.
     Other parameters as in :func:`lbm.kernels.psm.psm_step`.
     """
     nz = f.shape[1]
@@ -280,12 +288,12 @@ def wall_step(f, g, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels, omeg
     nchunk = acc.shape[0]
     for c in prange(nchunk):
         buf = np.empty((Q, n))
-        mom = np.empty((5, n))
+        mom = np.empty((6, n))
         sol = np.empty((9, n))
         out = np.empty((Q, n), g.dtype)
         for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
             _update_plane(f, g, z, cells, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels,
-                          omegas, period, buf, mom, sol, out, acc, c, wacc[z])
+                          omegas, period, buf, mom, sol, out, acc, c, wacc[z], stats[z])
 
 
 @njit(cache=True)

@@ -5,11 +5,14 @@ from numba import njit, prange
 
 from lbm.kernels.rows import (
     OPT,
+    R_RHO,
+    R_U2,
     S,
+    box_range,
     collide_block,
+    fold_stats,
     row_buffer,
     row_offsets,
-    stats_block,
     store_block,
 )
 from lbm.kernels.stores import LINE_BYTES, STREAM_MIN_BYTES, flush_rows, line_offset
@@ -17,7 +20,7 @@ from lbm.lattice import Q
 
 
 @njit(parallel=True, cache=True, **OPT)
-def bgk_step(f, g, omega, omega_m, stats):
+def bgk_step(f, g, omega, omega_m, box, stats):
     """One time step ``g = collide(stream(f))`` on the whole box.
 
     Parameters
@@ -30,8 +33,15 @@ def bgk_step(f, g, omega, omega_m, stats):
         ``1 / tau``.
     omega_m : float
         Odd-moment rate; ``omega`` for BGK, see :func:`lbm.kernels.rows.collide_psm_row`.
+    box : (4,) int64
+        ``x0, x1, y0, y1``: the cells this kernel answers for, ``x0 <= x < x1``, ``y0 <= y <
+        y1`` (all z), the only ones whose statistics it folds: the interior of the fluid
+        rectangle with platens (the wall pass answers for its perimeter; the cells inside the
+        platens are collided and streamed but decoupled), the owned cells of a block of
+        :class:`lbm.parallel.ParallelFluid` (not its ghost layers), else the whole box.
     stats : (nz, 3) float64, out
-        Per z plane: min density, max ``u.u``, and a NaN-propagating sum.
+        Per z plane, over the cells of ``box``: min density, max ``u.u`` (pre-collision
+        moments) and a NaN-propagating sum (:func:`lbm.kernels.rows.fold_stats`).
 
     Each row is processed in blocks of at most ``rows.S`` cells: the 15 pulled populations
     are read straight from ``f``, the collided cells (computed in the type of ``f``) go to a
@@ -59,8 +69,9 @@ def bgk_step(f, g, omega, omega_m, stats):
             row_offsets(z, y, nz, ny, nx, wrap, base)
             for xb in range(0, nx, S):
                 n = min(S, nx - xb)
+                lo, hi = box_range(box, y, xb, n)
                 collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, False)
-                stats_block(ob, n, st)
+                fold_stats(ob, R_RHO * S + lo, R_U2 * S + lo, hi - lo, st)
                 store_block(ob, gg, base, xb, n, stream, off, pend, pnext)
         if stream:
             flush_rows(gg, off, pend, pnext)

@@ -54,11 +54,11 @@ from lbm.kernels.rows import (
     _psm15,
     block_has_solid,
     block_scratch,
+    fold_stats,
     force_block,
     inverse_period,
     row_buffer,
     solid_block,
-    stats_block,
 )
 
 #: padding (bytes) added to each direction's stride, see the module notes; 9 lines
@@ -234,7 +234,7 @@ def _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels, 
             if solid:
                 force_block(ob, idsf, e0, vol, 0, n, xb, y, z, centres, period,
                             iperiod, acc, chunk, scratch, m1, m)
-            stats_block(ob, n, st)
+            fold_stats(ob, R_RHO * S, R_U2 * S, n, st)
 
 
 @njit(parallel=True, cache=True, **OPT)
@@ -257,8 +257,10 @@ def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, cent
         collision and add Eqs. (23)-(24) to ``acc``; the others plain BGK.
     window : (4,) int64
         ``x0, x1, y0, y1``: only cells ``x0 <= x < x1``, ``y0 <= y < y1`` (all z) are
-        updated, and give forces: the whole lattice when it is periodic, the interior of the
-        fluid rectangle with platens (:mod:`lbm.inplace_walls` updates its perimeter).
+        updated, and give forces and statistics: the whole lattice when it is periodic, the
+        interior of the fluid rectangle with platens (:mod:`lbm.inplace_walls` updates its
+        perimeter and adds its statistics), the owned part of it on a block of
+        :class:`lbm.parallel.ParallelFluid`.
     eps, ids, centres, vels, omegas, period, acc, stats
         As in :func:`lbm.kernels.psm.psm_step` (``acc`` is zeroed).
     """

@@ -3,7 +3,8 @@
 Row blocks that contain no solid take the plain BGK path of :mod:`lbm.kernels.rows`; the
 others the two-solid PSM collision. Hydrodynamic forces and torques are accumulated in
 the same pass, per chunk of z planes, from the pre-collision moments (see
-:func:`lbm.kernels.rows.force_block`).
+:func:`lbm.kernels.rows.force_block`), and so are the statistics of the instability check,
+both over the cells of ``box`` only.
 """
 
 import numpy as np
@@ -11,16 +12,19 @@ from numba import njit, prange
 
 from lbm.kernels.rows import (
     OPT,
+    R_RHO,
+    R_U2,
     S,
     block_has_solid,
     block_scratch,
+    box_range,
     collide_block,
+    fold_stats,
     force_block,
     inverse_period,
     row_buffer,
     row_offsets,
     solid_block,
-    stats_block,
     store_block,
 )
 from lbm.kernels.stores import LINE_BYTES, STREAM_MIN_BYTES, flush_rows, line_offset
@@ -28,7 +32,7 @@ from lbm.lattice import Q
 
 
 @njit(parallel=True, cache=True, **OPT)
-def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, force_box, acc, stats):
+def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, box, acc, stats):
     """One PSM time step ``g = collide(stream(f))``, periodic on every axis.
 
     Parameters
@@ -45,9 +49,10 @@ def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, force_
         Particle state in lattice units (see :func:`lbm.kernels.rows.solid_row`).
     period : (3,) float64
         Periodic box length per axis (0 = not periodic) for the minimum image.
-    force_box : (4,) int64
-        ``x0, x1, y0, y1``: forces are accumulated only from cells ``x0 <= x < x1``,
-        ``y0 <= y < y1`` (all z); the wall pass accounts for the cells next to platens.
+    box : (4,) int64
+        ``x0, x1, y0, y1``: the cells this kernel answers for, ``x0 <= x < x1``, ``y0 <= y <
+        y1`` (all z): forces and statistics come from them only (as in
+        :func:`lbm.kernels.bgk.bgk_step`).
     acc : (nchunk, N, 6) float64, out
         Zeroed here; force (0:3) and torque (3:6) sums, lattice units, per chunk of z
         planes. The planes are split into ``nchunk`` fixed contiguous chunks, each summed
@@ -85,20 +90,19 @@ def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, force_
             st[2] = 0.0
             for y in range(ny):
                 row_offsets(z, y, nz, ny, nx, wrap, base)
-                fx0 = force_box[0]
-                fx1 = force_box[1] if force_box[2] <= y < force_box[3] else fx0
                 for xb in range(0, nx, S):
                     n = min(S, nx - xb)
+                    lo, hi = box_range(box, y, xb, n)
                     e0 = (z * ny + y) * nx + xb
                     if block_has_solid(epsf, e0, vol, n):
                         m1, m = solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres,
                                             vels, omegas, period, iperiod, ob, scratch)
                         collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, True)
-                        force_block(ob, idsf, e0, vol, max(fx0 - xb, 0), min(fx1 - xb, n), xb,
-                                    y, z, centres, period, iperiod, acc, c, scratch, m1, m)
+                        force_block(ob, idsf, e0, vol, lo, hi, xb, y, z, centres, period,
+                                    iperiod, acc, c, scratch, m1, m)
                     else:
                         collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, False)
-                    stats_block(ob, n, st)
+                    fold_stats(ob, R_RHO * S + lo, R_U2 * S + lo, hi - lo, st)
                     store_block(ob, gg, base, xb, n, stream, off, pend, pnext)
         if stream:
             flush_rows(gg, off, pend, pnext)

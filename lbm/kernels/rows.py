@@ -12,8 +12,11 @@ A *row* is one line of cells ``(z, y, x0:x1)``. Two sets of building blocks live
 * The **general row functions** used by the platen pass (:mod:`lbm.walls`) on a list of ``n``
   cells of one z plane (the perimeter cells of the fluid rectangle), on scratch arrays indexed
   by the cell's place ``k`` in the list: ``buf`` (Q, n) pulled shifted populations, ``mom``
-  (5, n) ``drho, ux, uy, uz, rho`` (Eqs. 11-12), ``sol`` (9, n) PSM weights and solid
+  (6, n) ``drho, ux, uy, uz, rho, u.u`` (Eqs. 11-12), ``sol`` (9, n) PSM weights and solid
   velocities (:func:`solid_row`), ``out`` (Q, n) the collided populations.
+
+Both fold the statistics of the instability check (:func:`fold_stats`) from the
+pre-collision moments of the cells they are responsible for.
 
 Both compute the same collisions; tests/lbm/test_collision.py checks the fast path against a
 numpy transcription of the equations.
@@ -41,8 +44,9 @@ EF = E.astype(np.float64)
 
 @njit(cache=True, fastmath=FASTMATH, error_model="numpy", _nrt=False)
 def moments_row(buf, n, mom):
-    """Density and velocity (Eqs. 11-12) of the first ``n`` cells from shifted populations."""
-    drho, ux, uy, uz, rho = mom[0], mom[1], mom[2], mom[3], mom[4]
+    """Density, velocity (Eqs. 11-12) and ``u.u`` of the first ``n`` cells from shifted
+    populations into ``mom`` (6, >= n): ``drho, ux, uy, uz, rho, u.u``."""
+    drho, ux, uy, uz, rho, u2 = mom[0], mom[1], mom[2], mom[3], mom[4], mom[5]
     for x in range(n):
         drho[x] = 0.0
         ux[x] = 0.0
@@ -64,6 +68,7 @@ def moments_row(buf, n, mom):
         ux[x] *= inv
         uy[x] *= inv
         uz[x] *= inv
+        u2[x] = ux[x] * ux[x] + uy[x] * uy[x] + uz[x] * uz[x]
 
 
 @njit(cache=True, fastmath=FASTMATH, _nrt=False)
@@ -77,7 +82,7 @@ def solid_row(eps, ids, z, cells, n, mom, tau, centres, vels, omegas, period, so
         Covering fraction of the (up to) two particles of each cell; ``eps[0]+eps[1] <= 1``.
     ids : (2, nz, ny, nx) int32
         Particle index of each slot (ignored where ``eps == 0``).
-    mom : (5, n) moments of the cells (pre-collision).
+    mom : (6, n) moments of the cells (pre-collision, :func:`moments_row`).
     tau : float
         Relaxation time.
     centres, vels, omegas : (N, 3) float64
@@ -536,19 +541,25 @@ def _order_key(bits):
 
 
 @njit(**ROW)
-def stats_block(ob, n, st):
-    """Fold ``min rho``, ``max u.u`` and the NaN-propagating ``sum (rho - 1 + u.u)`` into ``st``.
+def fold_stats(a, rho_at, u2_at, n, st):
+    """Fold ``min rho``, ``max u.u`` and the NaN-propagating ``sum (rho - 1 + u.u)`` of ``n``
+    cells, ``rho = a[rho_at + k]`` and ``u.u = a[u2_at + k]`` (``0 <= k < n``; none if
+    ``n <= 0``), into ``st`` (3,) float64, the statistics of one z plane
+    (:func:`lbm.diagnostics.check_stats`).
 
-    The min/max are integer reductions on order-preserving keys of the float64 bits (float
-    min/max reductions do not vectorise without ``nnan``); a NaN or inf anywhere makes the
-    sum non-finite, which is what the instability check tests first.
+    ``a`` is flat: the row buffer of the bulk kernels (``rho_at = R_RHO * S + lo``, ``u2_at =
+    R_U2 * S + lo``) or the moments of the perimeter cells
+    (:func:`lbm.walls.collide_gathered_row`). The min/max are integer reductions on
+    order-preserving keys of the float64 bits (float min/max reductions do not vectorise
+    without ``nnan``); a NaN or inf anywhere makes the sum non-finite, which is what the
+    instability check tests first.
     """
     kmin = _order_key(float_bits(st[0]))
     kmax = _order_key(float_bits(st[1]))
     s = 0.0
-    for x in range(n):
-        r = np.float64(ob[uint64(R_RHO * S + x)])
-        u2 = np.float64(ob[uint64(R_U2 * S + x)])
+    for k in range(n):
+        r = np.float64(a[uint64(rho_at + k)])
+        u2 = np.float64(a[uint64(u2_at + k)])
         kr = _order_key(float_bits(r))
         ku = _order_key(float_bits(u2))
         kmin = kr if kr < kmin else kmin
@@ -557,6 +568,15 @@ def stats_block(ob, n, st):
     st[0] = bits_float(_order_key(kmin))
     st[1] = bits_float(_order_key(kmax))
     st[2] += s
+
+
+@njit(inline="always", **OPT)
+def box_range(box, y, xb, n):
+    """``(lo, hi)``: the cells ``xb + lo <= x < xb + hi`` of the row block ``xb <= x < xb + n``
+    of row ``y`` that lie in ``box`` (``x0, x1, y0, y1``); ``lo >= hi`` if none."""
+    if box[2] <= y < box[3]:
+        return max(box[0] - xb, 0), min(box[1] - xb, n)
+    return 0, 0
 
 
 @njit(**ROW)

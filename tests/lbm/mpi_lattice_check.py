@@ -10,6 +10,11 @@ with all three velocity components non-zero):
 
 * ``fluid``: BGK fp64, no particles. Bound: bit-identical populations.
 
+Every case also compares the statistics of the instability check at the last step (per z
+plane, the min density and max ``u.u`` over the ranks, :func:`global_stats`): bit for bit
+where the populations are (each rank folds its owned cells only, never a ghost cell), else
+within 1e-9 relative.
+
 Mass: relative difference < 1e-13; momentum: difference < 1e-11 of ``sum |rho u|`` (the
 global sums are taken in a different order: naive summation error ~ N eps).
 * ``psm``: BGK fp64 with five moving, spinning spheres (radius 3-4.5 cells) straddling the
@@ -107,6 +112,15 @@ def split_row_report(par, ser, diff):
             "differing_cells_solid": int(solid[tuple(bad.T)].sum()) if len(bad) else 0}
 
 
+def global_stats(comm, stats):
+    """(nz, 2): per z plane the min density and max ``u.u`` of the ranks' statistics
+    (collective)."""
+    rmin, u2max = np.empty(len(stats)), np.empty(len(stats))
+    comm.Allreduce(np.ascontiguousarray(stats[:, 0]), rmin, op=MPI.MIN)
+    comm.Allreduce(np.ascontiguousarray(stats[:, 1]), u2max, op=MPI.MAX)
+    return np.stack([rmin, u2max], axis=1)
+
+
 def momentum_l1(ser):
     """sum over cells of |rho u| (per component, max): the scale of the summation error."""
     rho = ser.density_lu()
@@ -140,6 +154,7 @@ def run_case(comm, name, shape, steps, dims, precision, collision, spheres, gene
     mass = par.fluid_mass_lu()
     mom = par.fluid_momentum_lu()
     f_par = par.gather_populations()
+    stats = global_stats(comm, par._stats)
     fp = par.particle_forces_lu() if spheres else None       # collective calls
     fp_si = par.particle_forces_si() if spheres else None
     out = None
@@ -153,6 +168,8 @@ def run_case(comm, name, shape, steps, dims, precision, collision, spheres, gene
                "populations_bitwise_equal": bool(np.array_equal(f_par, f_ser)),
                "populations_max_abs_diff": float(diff.max()),
                "populations_max_abs": float(np.abs(f_ser).max()),
+               "stats_rel_diff": float(np.abs(stats - ser._stats[:, :2]).max()
+                                       / np.abs(ser._stats[:, :2]).max()),
                "mass_rel_diff": abs(mass - ser.fluid_mass_lu()) / ser.fluid_mass_lu(),
                "momentum_abs_diff": float(np.abs(mom - ser.fluid_momentum_lu()).max()),
                "momentum_l1_lu": momentum_l1(ser),
@@ -172,6 +189,7 @@ def run_case(comm, name, shape, steps, dims, precision, collision, spheres, gene
         if spheres and par.dims[0] > 1:
             bound = max(bound, 1e-13 * out["populations_max_abs"])
         ok = (out["populations_max_abs_diff"] <= bound
+              and out["stats_rel_diff"] <= (0.0 if bound == 0.0 else 1e-9)
               and out["mass_rel_diff"] < 1e-13
               and out["momentum_abs_diff"] <= 1e-11 * out["momentum_l1_lu"])
         if spheres:

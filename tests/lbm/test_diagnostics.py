@@ -1,0 +1,105 @@
+"""The instability check (lbm.diagnostics) watches the fluid cells, all of them and only them:
+the fluid rectangle with the platens' perimeter cells, in both storage schemes."""
+
+import numpy as np
+import pytest
+
+from lbm.diagnostics import LatticeInstability
+from lbm.fields import moments, set_equilibrium
+from lbm.lattice import CS2
+from lbm.solver import FluidSolver, PlatenState
+from lbm.units import UnitConverter
+
+DX = 1e-6
+UNITS = UnitConverter.from_tau(dx=DX, nu=1e-6, rho=1000.0, tau=0.8)
+SHAPE = (12, 10, 4)
+#: platens (cell-centre coordinates): fluid rectangle x 3..8, y 2..7
+PLATENS_LU = np.array([2.4, 8.6, 1.4, 7.6])
+#: a fluid cell next to the x-min platen, (z, y, x)
+PERIMETER = (1, 4, 3)
+
+
+def _solver(scheme, speeds_lu=(0.0, 0.0, 0.0, 0.0), sphere=False):
+    """Fluid at rest between four platens moving at ``speeds_lu``, optionally a sphere."""
+    s = FluidSolver(SHAPE, UNITS, walls=True, scheme=scheme)
+    s.set_equilibrium(1.0, np.zeros(3))
+    s.set_platens(PlatenState(position=(PLATENS_LU + 0.5) * DX,
+                              velocity=UNITS.velocity_to_si(np.array(speeds_lu))))
+    if sphere:
+        s.set_particles(np.array([[6.0, 5.0, 2.0]]) * DX, UNITS.velocity_to_si(
+            np.array([[0.01, -0.005, 0.0]])), np.zeros((1, 3)), np.array([2.2 * DX]))
+    return s
+
+
+def _with_populations(s, change):
+    """Load into ``s`` its own state with the populations ``f`` changed by ``change(f)``."""
+    d = s.state()
+    change(d["f"])
+    s.load_state(d)
+
+
+@pytest.mark.parametrize("fill", ["nan", "fast"])
+@pytest.mark.parametrize("scheme", ["pull", "aa"])
+def test_cells_inside_the_platens_neither_trip_the_check_nor_change_the_fluid(scheme, fill):
+    """Every cell inside the platens holds NaN, or a dense fluid at Mach 0.69 (the pull kernel
+    keeps colliding them): three steps do not raise, and the fluid cells' populations and the
+    statistics are bit for bit those of a clean run (the cells are decoupled)."""
+    clean, dirty = (_solver(scheme, (0.01, -0.01, 0.005, 0.0), sphere=True) for _ in range(2))
+    behind = np.ones(SHAPE[::-1], bool)
+    behind[clean.fluid_cells()] = False
+
+    def corrupt(f):
+        if fill == "nan":
+            f[:, behind] = np.nan
+        else:
+            g = np.empty_like(f)
+            set_equilibrium(g, np.full(SHAPE[::-1], 2.0),
+                            np.broadcast_to([0.4, 0.0, 0.0], SHAPE[::-1] + (3,)).copy())
+            f[:, behind] = g[:, behind]
+
+    _with_populations(dirty, corrupt)
+    for _ in range(3):
+        clean.step(1)
+        dirty.step(1)
+        fluid = (slice(None),) + clean.fluid_cells()
+        np.testing.assert_array_equal(dirty._populations()[fluid], clean._populations()[fluid])
+        np.testing.assert_array_equal(dirty._stats, clean._stats)
+
+
+@pytest.mark.parametrize("cause", ["NaN", "Mach"])
+@pytest.mark.parametrize("scheme", ["pull", "aa"])
+def test_a_perimeter_cell_that_goes_unstable_is_caught_in_that_step_and_named(scheme, cause):
+    """The outgoing population towards the x-min platen (``e = -x``) of a cell next to it is
+    NaN, or 0.5 (bounced back, it gives the cell u_x = 0.5 / 1.5: Mach 0.577); only the wall
+    pass reads it, so only the perimeter statistics can see it: step 1 raises, naming the
+    cell."""
+    s = _solver(scheme)
+    z, y, x = PERIMETER
+
+    def corrupt(f):
+        f[2, z, y, x] = np.nan if cause == "NaN" else 0.5
+
+    _with_populations(s, corrupt)
+    message = (r"NaN/inf in the populations" if cause == "NaN"
+               else r"Mach number 0\.577 above the limit 0\.3")
+    with pytest.raises(LatticeInstability,
+                       match=rf"^step 1: {message} at cell \(z, y, x\)=\(1, 4, 3\);"):
+        s.step(1)
+
+
+@pytest.mark.parametrize("scheme", ["pull", "aa"])
+def test_statistics_are_those_of_every_fluid_cell(scheme):
+    """Without particles the collision keeps rho and u, so the statistics of a step (of the
+    pre-collision moments) equal min rho and max u.u per plane over the fluid rectangle of
+    the populations after it (bound 1e-13 relative: round-off). After one step only the cells
+    next to the moving platens move: the statistics see them too."""
+    s = _solver(scheme, (0.02, -0.01, 0.0, 0.015))
+    for step in range(4):
+        s.step(1)
+        rho, u = moments(s._populations(), np.zeros(3))
+        cells = s.fluid_cells()
+        u2 = (u[cells] ** 2).sum(axis=-1)
+        np.testing.assert_allclose(s._stats[:, 0], rho[cells].min(axis=(1, 2)), rtol=1e-13)
+        np.testing.assert_allclose(s._stats[:, 1], u2.max(axis=(1, 2)), rtol=1e-13)
+        if step == 0:
+            assert np.sqrt(s._stats[:, 1].max() / CS2) > 0.01
