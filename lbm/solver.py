@@ -83,7 +83,11 @@ def particles_to_lu(units, origin, positions, velocities, omegas, radii, shape, 
 
     ``shape`` (nx, ny, nz) and ``walls`` (the axes with platens, "xy", "y" or "") say which
     of x and y are periodic, where no sphere may reach its own image
-    (:func:`lbm.solids.check_periodic_reach`).
+    (:func:`lbm.solids.check_periodic_reach`). z, periodic too, is not checked: the paper's
+    slab is 13 cells thick for spheres up to 11.5 cells across, whose reach (radius plus half
+    a cell diagonal, 6.64) passes half the period (6.5), yet at most a corner sliver of a
+    cell lies within reach of both a sphere and its z image, and each plane maps the nearest
+    image only (a review measured the mapped volume within 1.6e-4 of 4/3 pi R^3 there).
     """
     pos = np.asarray(positions, dtype=np.float64).reshape(-1, 3)
     n = len(pos)
