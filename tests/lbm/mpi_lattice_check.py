@@ -25,7 +25,10 @@ global sums are taken in a different order: naive summation error ~ N eps).
   see :func:`split_row_report` (measured ~3e-15, all in fluid cells of rows cut by an x face).
 * ``psm_generic``: TRT fp32 storage, body force, the same spheres moved by irrational
   fractions of a cell. Bound: populations within 1e-12 (absolute, shifted populations are
-  ~1e-2), forces within 1e-11 relative; the measured values are printed.
+  ~1e-2), forces within 1e-11 relative; the measured values are printed. With x
+  decomposed, the x faces' 1-ulp row-path differences (:func:`split_row_report`) are float32
+  ulps: populations, momentum within 16 float32 epsilons, forces and torques within 64,
+  mass within 2e-10 (the fp32 mass budget of the coupled tests).
 """
 
 import argparse
@@ -182,19 +185,26 @@ def run_case(comm, name, shape, steps, dims, precision, collision, spheres, gene
             out["force_max_abs_lu"] = float(scale[:3].max())
             out["force_rel_diff"] = float(np.abs(fp[:, :3] - fs[:, :3]).max() / scale[:3].max())
             out["torque_rel_diff"] = float(np.abs(fp[:, 3:] - fs[:, 3:]).max() / scale[3:].max())
-            # the SI accessors agree with the lattice sums on every rank
-            assert np.allclose(fp_si, ser.particle_forces_si(),
-                               rtol=1e-10, atol=0)
+            # the SI accessor is the lattice sums converted, on every rank
+            out["si_forces_equal"] = bool(np.array_equal(fp_si, UNITS.force_to_si(fp[:, :3])))
         bound = {"fluid": 0.0, "psm": 0.0, "psm_generic": 1e-12}[name]
+        mass_bound, momentum_rel, force_rel = 1e-13, 1e-11, 1e-13 if not generic else 1e-11
         if spheres and par.dims[0] > 1:
             bound = max(bound, 1e-13 * out["populations_max_abs"])
+            if precision == "fp32":
+                # the x faces' row-path differences of split_row_report are float32 ulps
+                # here, which the 200 steps carry on: measured (2x1 and 2x2) populations 3,
+                # momentum 3.6 and forces 7.6 float32 epsilons, mass 2.8e-12
+                rel = 16 * float(np.finfo(np.float32).eps)
+                bound = rel * out["populations_max_abs"]
+                mass_bound, momentum_rel, force_rel = 2e-10, rel, 4 * rel
         ok = (out["populations_max_abs_diff"] <= bound
               and out["stats_rel_diff"] <= (0.0 if bound == 0.0 else 1e-9)
-              and out["mass_rel_diff"] < 1e-13
-              and out["momentum_abs_diff"] <= 1e-11 * out["momentum_l1_lu"])
+              and out["mass_rel_diff"] < mass_bound
+              and out["momentum_abs_diff"] <= momentum_rel * out["momentum_l1_lu"])
         if spheres:
-            fb_ = 1e-13 if not generic else 1e-11
-            ok = ok and out["force_rel_diff"] < fb_ and out["torque_rel_diff"] < fb_
+            ok = (ok and out["force_rel_diff"] < force_rel and out["torque_rel_diff"] < force_rel
+                  and out["si_forces_equal"])
         out["bound_populations_abs"] = bound
         out["ok"] = bool(ok)
     return out

@@ -93,10 +93,16 @@ def test_two_ranks_along_y_are_bit_identical_to_serial():
 
 def test_four_ranks_along_y_and_two_by_two_match_serial():
     report = _launch(4, "--dims", "1x4", "--cases", "psm")
-    report["cases"] += _launch(4, "--dims", "2x2", "--cases", "fluid,psm")["cases"]
+    report["cases"] += _launch(4, "--dims", "2x2", "--cases", "fluid,psm,psm_generic")["cases"]
     for case in report["cases"]:
         if case["dims"] == [1, 4] or not case["spheres"]:
             assert case["populations_bitwise_equal"], case
+        elif case["generic"]:
+            # fp32, centres at irrational fractions: an image's local centre rounds, so solid
+            # cells differ by float32 ulps too (measured: 184 of 1603 differing cells after
+            # one step): populations within 16 float32 epsilons of the largest (measured 3),
+            # forces within 64 (measured 7.6)
+            assert case["populations_max_abs_diff"] <= case["bound_populations_abs"], case
         else:   # x cut: 1-ulp row-path differences only, never in solid cells
             first = case["first_step"]     # after one step, before the differences spread
             assert first["differing_cells_in_split_rows"] == first["differing_cells"], case
