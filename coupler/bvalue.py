@@ -4,7 +4,8 @@ All four platens are stress-controlled; once the fluid is in, the total stress o
 platen is raised by ``d sigma = [coupling] bvalue_stress_increment_rel x sigma_c``. The
 platens move under particle plus fluid force, the fluid between them is compressed, and
 the mean fluid stress on the platens (fluid normal force over platen area, averaged over
-the four) rises by ``du``: ``B = du / d sigma``.
+the four) rises by ``du``: ``B = du / d sigma``, with ``d sigma`` the rise of the mean total
+platen stress reached (the servo holds each platen near its target, not at it).
 
 Steady-state criterion: the wall fluid stress is averaged over windows of
 ``STEADY_CROSSINGS`` acoustic crossing times of the specimen. The response is steady when
@@ -59,6 +60,11 @@ def wall_fluid_stress(run: CoupledRun) -> float:
     return float(np.mean(stresses))
 
 
+def wall_total_stress(run: CoupledRun) -> float:
+    """Mean total normal stress (particles + fluid) on the four platens, Pa."""
+    return float(np.mean([run.platens.stress(n, include_external=True) for n in NAMES]))
+
+
 def run_bvalue(config: Config, beta: float, out: Path) -> dict:
     """One B-value test at fluid compressibility ``beta`` (1/Pa); its time series go to the
     group ``beta_<beta>`` of the HDF5 file ``out``. Returns the row of Table 2 plus
@@ -79,31 +85,37 @@ def run_bvalue(config: Config, beta: float, out: Path) -> dict:
     solid = run.solver.solid_fraction()[sl]
     area0 = platens.area
     start_stress = wall_fluid_stress(run)
+    start_total = wall_total_stress(run)
     start_pressure = run.solver.mean_pressure_si()
     platens.set_stress(NAMES, sigma_c + u0 + d_sigma)
 
     crossing = platens.width / run.units.cs
     window = max(int(STEADY_CROSSINGS * crossing / run.units.dt), 10)
     max_steps = int(config.coupling.bvalue_max_time / run.units.dt)
-    times, stresses, windows = [], [], []
+    times, stresses, windows, totals = [], [], [], []
     steady = False
     with tqdm(total=max_steps, desc=f"B-value beta={beta:.3g}", file=sys.stderr,
               leave=False) as bar:
         while run.solver.step_count < max_steps:
-            chunk = []
+            chunk, chunk_total = [], []
             for _ in range(window):
                 run.step()
                 value = wall_fluid_stress(run)
                 chunk.append(value)
+                chunk_total.append(wall_total_stress(run))
                 times.append(platens.time)
                 stresses.append(value)
             bar.update(window)
             windows.append((float(np.mean(chunk)), float(np.std(chunk))))
+            totals.append(float(np.mean(chunk_total)))
             bar.set_postfix_str(f"B so far {(windows[-1][0] - start_stress) / d_sigma:.3f}")
             if is_steady(windows, STEADY_TOL * d_sigma):
                 steady = True
                 break
-    b_measured = (windows[-1][0] - start_stress) / d_sigma
+    # over the total stress increment reached, as C_s is (coupler.prepare): the servo
+    # holds each platen near, not at, its target
+    reached = totals[-1] - start_total
+    b_measured = (windows[-1][0] - start_stress) / reached
     rho_after = run.solver.density_lu()[sl]
     n_lattice = lattice_fluid_fraction(rho_before, rho_after, solid)
     porosity_2d = float(attrs["porosity"])
@@ -114,7 +126,8 @@ def run_bvalue(config: Config, beta: float, out: Path) -> dict:
         "B_theory_3d": skempton_b(porosity_3d, beta, c_s),
         "B_theory_lattice": skempton_b(min(max(n_lattice, 1e-9), 1.0), beta, c_s),
         "steady": steady, "porosity_2d": porosity_2d, "porosity_3d": porosity_3d,
-        "fluid_fraction_lattice": n_lattice, "C_s": c_s, "stress_increment": d_sigma,
+        "fluid_fraction_lattice": n_lattice, "C_s": c_s, "stress_increment": reached,
+        "stress_increment_target": d_sigma,
         "volumetric_strain": 1.0 - platens.area / area0,
         "pore_pressure_increment": run.solver.mean_pressure_si() - start_pressure,
         "fluid_mass_change_rel": run.fluid_row()["fluid_mass_change_rel"],

@@ -413,7 +413,13 @@ def drained_compressibility(run: DemRun) -> float:
     increment = s.compressibility_increment_rel * s.confining_stress
     run.platens.set_stress(NAMES, s.confining_stress + increment)
     after = equilibrate(run, "drained increment (C_s)")
-    return (area0 - run.platens.area) / area0 / (after["wall_p"] - before["wall_p"])
+    reached = after["wall_p"] - before["wall_p"]
+    if reached <= 0.0:
+        raise RuntimeError(
+            f"the drained increment (C_s) did not raise the mean platen stress ({reached:.3g} "
+            f"Pa for {increment:.3g} asked): raise [specimen] max_consolidation_time or "
+            "compressibility_increment_rel")
+    return (area0 - run.platens.area) / area0 / reached
 
 
 def load_specimen(config: Config) -> tuple[sp.Packing, Path, dict]:

@@ -191,8 +191,6 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
                     h5.write_fluid_field(fluid_midplane(run), row["axial_strain"])
                 samples += 1
                 first = first or {k: row[k] for k in ("pore_pressure", "p", "q")}
-                confining_error = max(confining_error, confining_stress_error(
-                    row, confining_target, sigma_c))
                 next_sample = strain + b.sample_strain
                 rate = run.stepper.timer.steps_per_second()
                 recorder.bar.set_postfix_str(
@@ -201,6 +199,8 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
                 if strain >= b.axial_strain_final:
                     break
             run.step()
+            confining_error = max(confining_error, confining_stress_error(
+                platens, confining_target, sigma_c))
             if run.solver.step_count % config.coupling.checkpoint_interval == 0:
                 run.checkpoint(ckpt, {"samples": samples, "next_sample": next_sample,
                                       "snapshots": len(b.snapshot_strains)
@@ -261,10 +261,12 @@ def warn_nonuniform_pore_pressure(row: dict, confining_stress: float) -> None:
               file=sys.stderr)
 
 
-def confining_stress_error(row: dict, target: float, sigma_c: float) -> float:
-    """Largest departure of the side platens' total stress (particles + fluid) in a sample
-    ``row`` from ``target``, as a fraction of ``sigma_c``."""
-    return max(abs(row[f"total_stress_{n}"] - target) for n in ("left", "right")) / sigma_c
+def confining_stress_error(platens, target: float, sigma_c: float) -> float:
+    """Largest departure of the side platens' total stress (particles + fluid) from
+    ``target``, now, as a fraction of ``sigma_c`` (checked after every LBM step: the samples
+    alone, every ``[biaxial] sample_strain``, can miss the troughs)."""
+    return max(abs(platens.stress(n, include_external=True) - target)
+               for n in ("left", "right")) / sigma_c
 
 
 def warn_confining_stress(error: float) -> None:

@@ -23,17 +23,26 @@ def test_two_agreeing_windows_after_an_unsteady_one_are_not_steady():
     assert not is_steady(windows, 0.025)
 
 
+def test_agreeing_means_are_not_steady_while_a_window_is_not_flat():
+    """Three or more windows whose means agree to the tolerance, but one of the last three
+    still oscillates (std 13% of d sigma, the demo's first window): not steady until three
+    flat ones follow it."""
+    tol = 0.025
+    windows = [(1.738, 0.32), (1.738, 0.004), (1.738, 0.004)]
+    assert not is_steady(windows, tol)
+    windows += [(1.738, 0.004)]
+    assert is_steady(windows, tol)
+    assert not is_steady(windows[:2] + [(1.738, 0.05)] + windows[2:3], tol)
+
+
 def test_a_relaxing_response_is_steady_only_once_its_drift_is_below_the_tolerance():
-    """Exponential relaxation (tau = 2 windows): steady exactly when the last
-    ``STEADY_WINDOWS`` windows are flat and their means agree to the tolerance. The last
-    mean is then within r / (1 - r) = 1.54 tolerances of the end value (the geometric tail
-    of the changes, r = exp(-1/2) per window), bound 1.6."""
+    """Exponential relaxation (tau = 2 windows): when it is first steady, its last mean is
+    within r / (1 - r) = 1.54 tolerances of the end value (the geometric tail of the changes,
+    r = exp(-1/2) per window), bound 1.6."""
     tol = 0.01
     windows = relaxing_windows(30)
     first = next(k for k in range(1, 31) if is_steady(windows[:k], tol))
     assert first >= STEADY_WINDOWS
-    means, spreads = np.array(windows[first - STEADY_WINDOWS:first]).T
-    assert np.all(spreads < tol) and np.all(np.abs(np.diff(means)) < tol)
     assert abs(windows[first - 1][0] - 1.0) < 1.6 * tol
     assert not any(is_steady(windows[:k], tol) for k in range(1, first))
 

@@ -22,7 +22,7 @@ def coupled_config(base, **changes):
         "run": {"output_dir": base.run.output_dir, "seed": base.run.seed},
         "specimen": {"n_particles": base.specimen.n_particles},
         "fluid": {"compressibility": 2.4e-5},
-        "coupling": {"bvalue_max_time": 4e-5, "checkpoint_interval": 100},
+        "coupling": {"bvalue_max_time": 5e-5, "checkpoint_interval": 100},
         "biaxial": {"axial_strain_final": 0.002, "snapshot_strains": [0.0],
                     "sample_strain": 5e-4, "inertial_number": 1e-2},
     }
@@ -34,8 +34,9 @@ def coupled_config(base, **changes):
 def test_bvalue_matches_skempton_with_the_lattice_fluid_fraction(prepared):
     """B within 5% of Skempton's B counting the fluid the lattice really holds.
 
-    5% is the issue's target; measured here 0.771 against 0.792 (-2.6%), steady after 9
-    windows (32 us) as the wall stress relaxed by 0.6 of its change per window."""
+    5% is the issue's target; measured here 0.795 against 0.784 (+1.5%; d sigma reached
+    2.42 Pa for 2.5 asked), steady after 9 windows (32 us) as the wall stress relaxed by 0.6
+    of its change per window."""
     from coupler.bvalue import run_bvalue_sweep
 
     config = coupled_config(prepared[0])
@@ -62,7 +63,9 @@ def test_undrained_biaxial_conserves_fluid_mass_and_raises_pore_pressure(prepare
                 "B", "pore_pressure_initial", "pore_pressure_final", "lbm_steps",
                 "step_time_split", "confining_stress_error_max"):
         assert key in s
-    assert 0.0 <= s["confining_stress_error_max"] < 10.0
+    # the side platens stay within sigma_c of their target at I = 1e-2 (measured 0.61 over
+    # the LBM steps; a research rate, I = 1e-3, keeps them within the warning's 5%)
+    assert 0.0 < s["confining_stress_error_max"] < 1.0
     with h5py.File(s["output"], "r") as h5:
         ts = h5["timeseries"]
         assert len(ts["pore_pressure"]) == len(ts["axial_strain"]) >= 4

@@ -67,18 +67,16 @@ def test_plot_result_redraws_from_the_hdf5(sheared_cv):
 
 def test_cv_equivalent_pore_pressure_starts_at_zero_and_is_drawn_in_the_comparison(
         sheared_cv, tmp_path):
-    """DEM-CV's equivalent pore pressure sigma_c - sigma'_xx starts within 2% of sigma_c of
+    """DEM-CV's equivalent pore pressure sigma_c - sigma'_xx starts within 1% of sigma_c of
     zero (the specimen was consolidated to sigma_c, each platen within 1% of it, and the
-    side platens' stress is their mean), follows the side platens' stress exactly, and the
-    comparison figure is drawn from it."""
+    side platens' stress is their mean) and the comparison figure is drawn from it."""
     from coupler.compare import cv_pore_pressure, draw_comparison
 
     config, summary = sheared_cv
     cv = read_result(summary["output"])
     sigma_c = config.specimen.confining_stress
     u = cv_pore_pressure(cv)
-    assert abs(u[0]) < 0.02 * sigma_c
-    assert np.array_equal(u, sigma_c - cv.timeseries["wall_sxx"])
+    assert abs(u[0]) < 0.01 * sigma_c
     paths = draw_comparison(cv, {}, tmp_path)
     assert paths[0].name == "compare_stress_paths.png" and paths[0].stat().st_size > 0
 

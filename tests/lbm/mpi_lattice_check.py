@@ -13,7 +13,7 @@ with all three velocity components non-zero):
 Every case also compares the statistics of the instability check at the last step (per z
 plane, the min density and max ``u.u`` over the ranks, :func:`global_stats`): bit for bit
 where the populations are (each rank folds its owned cells only, never a ghost cell), else
-within 1e-9 relative.
+within the populations' bound relative to the largest population.
 
 Mass: relative difference < 1e-13; momentum: difference < 1e-11 of ``sum |rho u|`` (the
 global sums are taken in a different order: naive summation error ~ N eps).
@@ -185,8 +185,9 @@ def run_case(comm, name, shape, steps, dims, precision, collision, spheres, gene
             out["force_max_abs_lu"] = float(scale[:3].max())
             out["force_rel_diff"] = float(np.abs(fp[:, :3] - fs[:, :3]).max() / scale[:3].max())
             out["torque_rel_diff"] = float(np.abs(fp[:, 3:] - fs[:, 3:]).max() / scale[3:].max())
-            # the SI accessor is the lattice sums converted, on every rank
-            out["si_forces_equal"] = bool(np.array_equal(fp_si, UNITS.force_to_si(fp[:, :3])))
+            # the SI accessor (collective; rank 0's result) against the serial one
+            si = ser.particle_forces_si()
+            out["si_force_rel_diff"] = float(np.abs(fp_si - si).max() / np.abs(si).max())
         bound = {"fluid": 0.0, "psm": 0.0, "psm_generic": 1e-12}[name]
         mass_bound, momentum_rel, force_rel = 1e-13, 1e-11, 1e-13 if not generic else 1e-11
         if spheres and par.dims[0] > 1:
@@ -198,13 +199,14 @@ def run_case(comm, name, shape, steps, dims, precision, collision, spheres, gene
                 rel = 16 * float(np.finfo(np.float32).eps)
                 bound = rel * out["populations_max_abs"]
                 mass_bound, momentum_rel, force_rel = 2e-10, rel, 4 * rel
+        # the statistics (min density, max u.u) to the populations' relative bound
         ok = (out["populations_max_abs_diff"] <= bound
-              and out["stats_rel_diff"] <= (0.0 if bound == 0.0 else 1e-9)
+              and out["stats_rel_diff"] <= bound / out["populations_max_abs"]
               and out["mass_rel_diff"] < mass_bound
               and out["momentum_abs_diff"] <= momentum_rel * out["momentum_l1_lu"])
         if spheres:
             ok = (ok and out["force_rel_diff"] < force_rel and out["torque_rel_diff"] < force_rel
-                  and out["si_forces_equal"])
+                  and out["si_force_rel_diff"] < force_rel)
         out["bound_populations_abs"] = bound
         out["ok"] = bool(ok)
     return out

@@ -101,5 +101,8 @@ def test_statistics_are_those_of_every_fluid_cell(scheme):
         u2 = (u[cells] ** 2).sum(axis=-1)
         np.testing.assert_allclose(s._stats[:, 0], rho[cells].min(axis=(1, 2)), rtol=1e-13)
         np.testing.assert_allclose(s._stats[:, 1], u2.max(axis=(1, 2)), rtol=1e-13)
+        # every fluid cell once: the sum of (rho - 1 + u.u), to round-off of its terms
+        total = ((rho[cells] - 1.0) + u2).sum(axis=(1, 2))
+        np.testing.assert_allclose(s._stats[:, 2], total, rtol=0, atol=1e-13)
         if step == 0:
             assert np.sqrt(s._stats[:, 1].max() / CS2) > 0.01

@@ -100,9 +100,9 @@ def test_four_ranks_along_y_and_two_by_two_match_serial():
         elif case["generic"]:
             # fp32, centres at irrational fractions: an image's local centre rounds, so solid
             # cells differ by float32 ulps too (measured: 184 of 1603 differing cells after
-            # one step): populations within 16 float32 epsilons of the largest (measured 3),
-            # forces within 64 (measured 7.6)
-            assert case["populations_max_abs_diff"] <= case["bound_populations_abs"], case
+            # one step); _launch asserted its bounds: populations within 16 float32
+            # epsilons of the largest (measured 3), forces within 64 (measured 7.6)
+            continue
         else:   # x cut: 1-ulp row-path differences only, never in solid cells
             first = case["first_step"]     # after one step, before the differences spread
             assert first["differing_cells_in_split_rows"] == first["differing_cells"], case
