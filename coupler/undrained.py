@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
@@ -177,8 +178,8 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
         recorder.pending = recorder.pending[progress.get("snapshots", 0):]
         samples = progress.get("samples", 0)
         first = progress.get("first")
-        confining_error = progress.get("confining_error", 0.0)
-        confining_target = sigma_c + run.initial_pore_pressure
+        confining = ConfiningMonitor(sigma_c + run.initial_pore_pressure, sigma_c,
+                                     **progress.get("confining", {}))
         next_sample = progress.get("next_sample", 0.0)
         while True:
             tick = time.perf_counter()
@@ -190,6 +191,7 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
                 if len(recorder.pending) < pending:
                     h5.write_fluid_field(fluid_midplane(run), row["axial_strain"])
                 samples += 1
+                confining.close_interval()
                 first = first or {k: row[k] for k in ("pore_pressure", "p", "q")}
                 next_sample = strain + b.sample_strain
                 rate = run.stepper.timer.steps_per_second()
@@ -199,22 +201,21 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
                 if strain >= b.axial_strain_final:
                     break
             run.step()
-            confining_error = max(confining_error, confining_stress_error(
-                platens, confining_target, sigma_c))
+            confining.add(platens)
             if run.solver.step_count % config.coupling.checkpoint_interval == 0:
                 run.checkpoint(ckpt, {"samples": samples, "next_sample": next_sample,
                                       "snapshots": len(b.snapshot_strains)
                                       - len(recorder.pending), "first": first,
-                                      "confining_error": confining_error})
+                                      "confining": confining.state()})
             run.stepper.timer.total += time.perf_counter() - tick
         recorder.close()
         last = recorder.last
         if writer:
             warn_nonuniform_pore_pressure(last, float(config.specimen.confining_stress))
-            warn_confining_stress(confining_error)
+            warn_confining_stress(confining.worst)
         summary = _summary(config, run, first, last, beta, specimen_attrs,
                            time.perf_counter() - wall_start, out)
-        summary["confining_stress_error_max"] = confining_error
+        summary["confining_stress_error_max"] = confining.worst
         h5.write_walls(NAMES, list(platens.walls))
         h5.write_summary(summary)
     run.close()
@@ -261,24 +262,53 @@ def warn_nonuniform_pore_pressure(row: dict, confining_stress: float) -> None:
               file=sys.stderr)
 
 
-def confining_stress_error(platens, target: float, sigma_c: float) -> float:
-    """Largest departure of the side platens' total stress (particles + fluid) from
-    ``target``, now, as a fraction of ``sigma_c`` (checked after every LBM step: the samples
-    alone, every ``[biaxial] sample_strain``, can miss the troughs)."""
-    return max(abs(platens.stress(n, include_external=True) - target)
-               for n in ("left", "right")) / sigma_c
+@dataclass
+class ConfiningMonitor:
+    """How well the side platens hold the confining total stress ``target``: each side's
+    total stress (particles + fluid) averaged over the LBM steps of every sample interval,
+    and the largest departure of such a mean from ``target`` (``worst``, in ``sigma_c``).
+
+    The interval means keep a sustained trough between two samples, which the samples alone
+    miss, and leave out the fluid's acoustic oscillation and the start-up wave of the first
+    steps. Single steps depart much further: on the demo specimen at I = 1e-3, up to 0.44
+    sigma_c during the first 40 LBM steps and 6.5% later."""
+
+    target: float
+    sigma_c: float
+    sums: list = field(default_factory=lambda: [0.0, 0.0, 0])
+    """Running sums of the left and right total stress (Pa) and the number of steps."""
+    worst: float = 0.0
+
+    def add(self, platens) -> None:
+        """One LBM step's side stresses."""
+        self.sums[0] += platens.stress("left", include_external=True)
+        self.sums[1] += platens.stress("right", include_external=True)
+        self.sums[2] += 1
+
+    def close_interval(self) -> None:
+        """At a sample: fold the interval's means into ``worst`` and start the next one."""
+        left, right, steps = self.sums
+        if steps:
+            self.worst = max(self.worst, abs(left / steps - self.target) / self.sigma_c,
+                             abs(right / steps - self.target) / self.sigma_c)
+        self.sums = [0.0, 0.0, 0]
+
+    def state(self) -> dict:
+        """What a checkpoint keeps (the keyword arguments that rebuild it)."""
+        return {"sums": list(self.sums), "worst": self.worst}
 
 
 def warn_confining_stress(error: float) -> None:
-    """Warn when a side platen's total stress left its target by more than
-    ``CONFINING_STRESS_TOLERANCE`` of sigma_c in some sample."""
+    """Warn when a side platen's total stress, averaged over a sample interval
+    (:class:`ConfiningMonitor`), left its target by more than ``CONFINING_STRESS_TOLERANCE``
+    of sigma_c."""
     if error > CONFINING_STRESS_TOLERANCE:
         print(f"warning: the side platens' total stress departed from the confining stress "
               f"by up to {error:.2f} of sigma_c (tolerance {CONFINING_STRESS_TOLERANCE}): "
               "their servo cannot follow the fluid-stiffened specimen at this loading rate, "
               "so the test is not at constant total confining stress (the paper's boundary "
-              "condition); lower [biaxial] inertial_number / platen_velocity (within 5% over "
-              "the first 0.2% of strain at I = 1e-3 on the demo specimen)", file=sys.stderr)
+              "condition); lower [biaxial] inertial_number / platen_velocity (measured "
+              "departures: docs/status.md)", file=sys.stderr)
 
 
 def measured_b(config: Config, beta: float) -> float:

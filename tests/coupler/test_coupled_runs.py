@@ -63,8 +63,8 @@ def test_undrained_biaxial_conserves_fluid_mass_and_raises_pore_pressure(prepare
                 "B", "pore_pressure_initial", "pore_pressure_final", "lbm_steps",
                 "step_time_split", "confining_stress_error_max"):
         assert key in s
-    # the side platens stay within sigma_c of their target at I = 1e-2 (measured 0.61 over
-    # the LBM steps; a research rate, I = 1e-3, keeps them within the warning's 5%)
+    # the side platens' interval means stay within sigma_c of their target at I = 1e-2
+    # (measured 0.36; the demo specimen: 0.51 at I = 1e-2, 0.07 at I = 1e-3)
     assert 0.0 < s["confining_stress_error_max"] < 1.0
     with h5py.File(s["output"], "r") as h5:
         ts = h5["timeseries"]
