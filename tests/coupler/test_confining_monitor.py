@@ -1,0 +1,51 @@
+"""``coupler.undrained.ConfiningMonitor`` (pure logic; the real coupled runs report it in
+tests/coupler/test_coupled_runs.py and carry it across a restart in coupled_cli.py)."""
+
+import json
+
+import pytest
+
+from coupler.undrained import ConfiningMonitor
+
+
+class SidePlatens:
+    """The two side platens' total stresses (Pa) of one step."""
+
+    def __init__(self, left, right):
+        self.values = {"left": left, "right": right}
+
+    def stress(self, name, include_external=False):
+        assert include_external   # the total stress: particles + fluid
+        return self.values[name]
+
+
+def test_the_worst_interval_mean_counts_not_a_single_step():
+    """A one-step spike of 4 sigma_c in an interval of 10 steps at the target moves that
+    interval's mean by 0.4 sigma_c; a sustained 10% offset in the next interval gives 0.1.
+    The worst is the larger interval mean, 0.4, not the spike."""
+    m = ConfiningMonitor(target=50.0, sigma_c=50.0)
+    m.close_interval()                       # the first sample: no steps yet
+    assert m.worst == 0.0
+    m.add(SidePlatens(-150.0, 50.0))
+    for _ in range(9):
+        m.add(SidePlatens(50.0, 50.0))
+    m.close_interval()
+    assert m.worst == pytest.approx(0.4, rel=1e-12)
+    for _ in range(5):
+        m.add(SidePlatens(50.0, 55.0))
+    m.close_interval()
+    assert m.worst == pytest.approx(0.4, rel=1e-12)
+
+
+def test_a_checkpointed_monitor_continues_its_interval():
+    """The state survives a JSON checkpoint mid-interval: the restarted monitor ends the
+    interval with the same mean as the uninterrupted one."""
+    whole = ConfiningMonitor(target=50.0, sigma_c=50.0)
+    first = ConfiningMonitor(target=50.0, sigma_c=50.0)
+    for m in (whole, first):
+        m.add(SidePlatens(40.0, 50.0))
+    resumed = ConfiningMonitor(50.0, 50.0, **json.loads(json.dumps(first.state())))
+    for m in (whole, resumed):
+        m.add(SidePlatens(44.0, 50.0))
+        m.close_interval()
+    assert resumed.worst == whole.worst == pytest.approx(0.16, rel=1e-12)
