@@ -92,7 +92,7 @@ def run_bvalue(config: Config, beta: float, out: Path) -> dict:
     crossing = platens.width / run.units.cs
     window = max(int(STEADY_CROSSINGS * crossing / run.units.dt), 10)
     max_steps = int(config.coupling.bvalue_max_time / run.units.dt)
-    times, stresses, windows, totals = [], [], [], []
+    times, stresses, windows = [], [], []
     steady = False
     with tqdm(total=max_steps, desc=f"B-value beta={beta:.3g}", file=sys.stderr,
               leave=False) as bar:
@@ -107,14 +107,14 @@ def run_bvalue(config: Config, beta: float, out: Path) -> dict:
                 stresses.append(value)
             bar.update(window)
             windows.append((float(np.mean(chunk)), float(np.std(chunk))))
-            totals.append(float(np.mean(chunk_total)))
+            total = float(np.mean(chunk_total))
             bar.set_postfix_str(f"B so far {(windows[-1][0] - start_stress) / d_sigma:.3f}")
             if is_steady(windows, STEADY_TOL * d_sigma):
                 steady = True
                 break
     # over the total stress increment reached, as C_s is (coupler.prepare): the servo
     # holds each platen near, not at, its target
-    reached = totals[-1] - start_total
+    reached = total - start_total
     b_measured = (windows[-1][0] - start_stress) / reached
     rho_after = run.solver.density_lu()[sl]
     n_lattice = lattice_fluid_fraction(rho_before, rho_after, solid)

@@ -42,7 +42,7 @@ import numpy as np
 from numba import njit, prange
 
 from lbm.kernels import FASTMATH
-from lbm.kernels.rows import collide_psm_row, fold_stats, moments_row, solid_row
+from lbm.kernels.rows import M_RHO, M_U2, collide_psm_row, fold_stats, moments_row, solid_row
 from lbm.lattice import OPP, E, Q, W
 
 
@@ -227,7 +227,7 @@ def collide_gathered_row(buf, z, cells, n, tau, omega_m, eps, ids, centres, vels
     its blocks on MPI ranks (``tests/lbm/mpi_walls_check.py``: bit-identical along y)."""
     moments_row(buf, n, mom)
     m = mom.shape[1]
-    fold_stats(mom.reshape(-1), 4 * m, 5 * m, n, st)
+    fold_stats(mom.reshape(-1), M_RHO * m, M_U2 * m, n, st)
     solid_row(eps, ids, z, cells, n, mom, tau, centres, vels, omegas, period, sol, acc, chunk)
     collide_psm_row(buf, n, mom, sol, 1.0 / tau, omega_m, out)
 
