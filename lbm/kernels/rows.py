@@ -151,13 +151,14 @@ def collide_psm_row(buf, n, mom, sol, omega, omega_m, out):
     ``f_i+ = f_i + (1 - B) (f_i^eq(u) - f_i)/tau
     + sum_s B_s [f_-i - f_i + f_i^eq(rho, U_s) - f_-i^eq(rho, u)]``
     with ``B = sum_s B_s`` from :func:`solid_row` (``B = 0``: the BGK collision, Eq. 13, up to
-    rounding), of the first ``n`` cells (moments ``mom`` of :func:`moments_row`, ``u.u``
-    included) into ``out[q, :n]``. The fluid part is the
+    rounding), of the first ``n`` cells into ``out[q, :n]``. ``u.u`` is recomputed here, not
+    read from ``mom``: read from there, the decomposed runs of ``tests/lbm/mpi_walls_check.py``
+    were no longer bit-identical to serial (8e-17 apart; why, not found). The fluid part is the
     two-relaxation-time (TRT) variant when ``omega_m != omega``: the even part of each pair
     relaxes with ``omega = 1/tau`` (viscosity), the odd part with ``omega_m``; ``omega_m ==
     omega`` is exactly BGK.
     """
-    drho, ux, uy, uz, rho, u2 = mom[0], mom[1], mom[2], mom[3], mom[4], mom[5]
+    drho, ux, uy, uz, rho = mom[0], mom[1], mom[2], mom[3], mom[4]
     bt, b1, b2 = sol[0], sol[1], sol[5]
     v1x, v1y, v1z, v2x, v2y, v2z = sol[2], sol[3], sol[4], sol[6], sol[7], sol[8]
     o0 = out[0]
@@ -165,7 +166,7 @@ def collide_psm_row(buf, n, mom, sol, omega, omega_m, out):
     w0 = W[0]
     for x in range(n):
         r = rho[x]
-        usq = u2[x]
+        usq = ux[x] * ux[x] + uy[x] * uy[x] + uz[x] * uz[x]
         s1 = v1x[x] * v1x[x] + v1y[x] * v1y[x] + v1z[x] * v1z[x]
         s2 = v2x[x] * v2x[x] + v2y[x] * v2y[x] + v2z[x] * v2z[x]
         feq = w0 * (drho[x] - 1.5 * r * usq)
@@ -184,7 +185,7 @@ def collide_psm_row(buf, n, mom, sol, omega, omega_m, out):
         for x in range(n):
             r = rho[x]
             eu = ex * ux[x] + ey * uy[x] + ez * uz[x]
-            usq = u2[x]
+            usq = ux[x] * ux[x] + uy[x] * uy[x] + uz[x] * uz[x]
             even = wq * (drho[x] + r * (4.5 * eu * eu - 1.5 * usq))
             odd = wq * 3.0 * r * eu
             e1 = ex * v1x[x] + ey * v1y[x] + ez * v1z[x]
