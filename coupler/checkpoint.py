@@ -57,7 +57,6 @@ def write_checkpoint(directory: Path, lmp, solver, platens: Platens, progress: d
             p = platens.platens[name]
             g.attrs.update({f"{name}_{k}": getattr(p, k) for k in _PLATEN_FIELDS})
             g.attrs[f"{name}_mode"] = p.mode
-            g.attrs[f"{name}_follow_area"] = p.follow_area
         g.attrs.update(time=platens.time, steps=platens.steps, width0=platens.width0,
                        height0=platens.height0, area0=platens.area0)
         h5.create_group("progress").attrs["json"] = json.dumps(progress)
@@ -86,7 +85,6 @@ def restore_platens(platens: Platens, attrs: dict) -> None:
         for k in _PLATEN_FIELDS:
             setattr(p, k, float(attrs[f"{name}_{k}"]))
         p.mode = str(attrs[f"{name}_mode"])
-        p.follow_area = bool(attrs[f"{name}_follow_area"])
     platens.time = float(attrs["time"])
     platens.steps = int(attrs["steps"])
     platens.width0 = float(attrs["width0"])

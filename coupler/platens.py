@@ -20,10 +20,20 @@ Control modes of a platen (velocities are *inward*, positive = compressing):
               An integral term, dN -> dN + int(dN dt) / T_i with T_i = 2 T / gain (damping
               ratio ~0.7 for the first-order loop), removes the lag a moving target or a
               dilating specimen would otherwise leave (~20 % of sigma_c in drained shear).
-              With ``follow_area`` (the side platens of the undrained test) the speed that
-              keeps the area constant at the current axial rate is added as feed-forward,
+``confining``  the side pair of the undrained test: stress control of both platens of one
+              axis by the *mean* of their two force errors, so that they move symmetrically
+              and the pair holds sigma_xx, the mean of the two sides' stress (Eqs. 27-28).
+              Each side alone is not controllable: the specimen is free to slide between
+              them (frictionless axial platens), and its equilibrium, not a platen, sets the
+              difference of the two sides' total stress. Driven side by side, the two
+              servos read any left-right difference of the pore pressure next to them as
+              two opposite errors and slid the specimen sideways at a growing speed, while
+              each side's particle stress stayed equal to the other's (demo specimen,
+              I = 1e-3: pore fluid 4.7 Pa higher at the right platen than at the left one,
+              the pair moving right at 0.075 mm/s after 7.5 us). The speed that keeps the
+              area constant at the current axial rate is added as feed-forward,
               -W (V_top + V_bottom) / (2 H): a nearly incompressible pore fluid makes the
-              specimen move so, and the servo is left to correct the stress only.  Without
+              specimen move so, and the servo is left to correct the stress only. Without
               it the servo lags the axial loading by about one wave crossing time
               (measured: side total stress 110 Pa for a 50 Pa target, the area 0.24 % too
               small, at 0.6 % strain in the demo's undrained test).
@@ -51,7 +61,7 @@ NAMES = ("left", "right", "bottom", "top")
 """Platen names, in the mesh order of the wall fix (= the platen number of a wall contact)."""
 _AXIS = {"left": 0, "right": 0, "bottom": 1, "top": 1}
 _INWARD = {"left": 1.0, "right": -1.0, "bottom": 1.0, "top": -1.0}
-MODES = ("velocity", "stress", "area")
+MODES = ("velocity", "stress", "confining", "area")
 WALL_CONTACTS = "platen_contacts"
 """ID of the ``compute wall/gran/local id force`` of the platens."""
 
@@ -70,8 +80,6 @@ class Platen:
     force: float = 0.0
     integral: float = 0.0
     """Time integral of the servo's force error (N s), its integral (I) term."""
-    follow_area: bool = False
-    """Stress control plus the constant-area feed-forward (module docstring)."""
 
     @property
     def axis(self) -> int:
@@ -198,13 +206,18 @@ class Platens:
         for n in names:
             self.platens[n].mode, self.platens[n].speed = "velocity", float(speed)
 
-    def set_stress(self, names, target: float, follow_area: bool = False) -> None:
+    def set_stress(self, names, target: float, mode: str = "stress") -> None:
         """Stress control towards ``target`` (Pa, compression positive); may change any time
         (the servo's integral term is kept, so a change of target is followed smoothly).
-        ``follow_area`` adds the constant-area feed-forward (module docstring)."""
+        ``mode="confining"`` (the side pair of the undrained test) drives the pair by its
+        mean error and adds the constant-area feed-forward (module docstring)."""
+        if mode not in ("stress", "confining"):
+            raise ValueError(f"stress control mode must be 'stress' or 'confining', got {mode!r}")
+        if mode == "confining" and sorted(names) != ["left", "right"]:
+            raise ValueError(f"the confining mode is for the side pair (left, right), got {names}")
         for n in names:
             p = self.platens[n]
-            p.mode, p.target_stress, p.follow_area = "stress", float(target), follow_area
+            p.mode, p.target_stress = mode, float(target)
 
     def set_constant_area(self) -> None:
         """DEM-CV rule for the side platens: width follows area0 / height, area0 the area now."""
@@ -218,9 +231,14 @@ class Platens:
         for n, f in forces.items():
             self.platens[n].external_force = float(f)
 
-    def _servo_speed(self, p: Platen, interval: float) -> float:
+    def _force_error(self, p: Platen) -> float:
+        """Target minus actual normal force (N) of a stress-controlled platen."""
         length = self.contact_length(p.name)
-        error = p.target_stress * length * self.thickness - (p.force + p.external_force)
+        return p.target_stress * length * self.thickness - (p.force + p.external_force)
+
+    def _servo_speed(self, p: Platen, error: float, interval: float) -> float:
+        """Inward speed (m/s) for the force error ``error`` (N) held for ``interval`` (s)."""
+        length = self.contact_length(p.name)
         per_force = self.gain * self.mean_diameter / (
             self.stiffness_factor * self.material.normal_stiffness * length * self.contact_time)
         span = self.width if p.axis == 0 else self.height
@@ -253,11 +271,14 @@ class Platens:
         interval = steps * self.lmp.timestep
         if control:
             held = control_interval or interval
-            feed_forward = self._area_feed_forward()
+            confining = [p for p in self.platens.values() if p.mode == "confining"]
+            pair_error = np.mean([self._force_error(p) for p in confining]) if confining else 0.0
             for p in self.platens.values():
                 if p.mode == "stress":
-                    p.speed = self._servo_speed(p, held) + (
-                        feed_forward if p.follow_area else 0.0)
+                    p.speed = self._servo_speed(p, self._force_error(p), held)
+                elif p.mode == "confining":
+                    p.speed = (self._servo_speed(p, pair_error, held)
+                               + self._area_feed_forward())
             side = self._area_speed(held)
             for p in self.platens.values():
                 if p.mode == "area":

@@ -50,9 +50,9 @@ MAX_OVERLAP_REL = 0.05
 NONUNIFORM_PORE_PRESSURE = 0.1
 """Axial minus lateral pore pressure, as a fraction of sigma_c, above which a run warns."""
 CONFINING_STRESS_TOLERANCE = 0.05
-"""Largest departure of a side platen's total stress from its target, as a fraction of
-sigma_c, above which a run warns: the side platens no longer hold the paper's boundary
-condition (constant total confining stress)."""
+"""Largest departure of the side pair's mean total stress (interval mean) from its target,
+as a fraction of sigma_c, above which a run warns: the side platens no longer hold the
+paper's boundary condition (constant total confining stress)."""
 
 
 def result_path(config: Config, beta: float) -> Path:
@@ -155,7 +155,7 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
     if not restart:
         platens.set_velocity(("bottom", "top"), v_n)
         platens.set_stress(("left", "right"), sigma_c + run.initial_pore_pressure,
-                           follow_area=True)
+                           mode="confining")
     writer = run.dem.lmp.rank == 0
     if not writer:
         h5 = DiscardedResult()
@@ -216,6 +216,7 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
         summary = _summary(config, run, first, last, beta, specimen_attrs,
                            time.perf_counter() - wall_start, out)
         summary["confining_stress_error_max"] = confining.worst
+        summary["confining_stress_asymmetry_max"] = confining.asymmetry
         h5.write_walls(NAMES, list(platens.walls))
         h5.write_summary(summary)
     run.close()
@@ -264,20 +265,25 @@ def warn_nonuniform_pore_pressure(row: dict, confining_stress: float) -> None:
 
 @dataclass
 class ConfiningMonitor:
-    """How well the side platens hold the confining total stress ``target``: each side's
-    total stress (particles + fluid) averaged over the LBM steps of every sample interval,
-    and the largest departure of such a mean from ``target`` (``worst``, in ``sigma_c``).
+    """How well the side pair holds the confining total stress ``target``: the mean of the
+    two sides' total stress (particles + fluid; sigma_xx of the boundary, Eqs. 27-28)
+    averaged over the LBM steps of every sample interval, and the largest departure of such
+    a mean from ``target`` (``worst``, in ``sigma_c``). ``asymmetry`` is the largest
+    interval mean of left minus right (in ``sigma_c``, absolute): no platen can remove it
+    (the specimen slides freely between the pair, :mod:`coupler.platens`); it measures how
+    far the pore pressure next to the two platens differs.
 
     The interval means keep a sustained trough between two samples, which the samples alone
     miss, and leave out the fluid's acoustic oscillation and the start-up wave of the first
     steps. Single steps depart much further: on the demo specimen at I = 1e-3, up to 0.44
-    sigma_c during the first 40 LBM steps and 6.5% later."""
+    sigma_c during the first 40 LBM steps."""
 
     target: float
     sigma_c: float
     sums: list = field(default_factory=lambda: [0.0, 0.0, 0])
     """Running sums of the left and right total stress (Pa) and the number of steps."""
     worst: float = 0.0
+    asymmetry: float = 0.0
 
     def add(self, platens) -> None:
         """One LBM step's side stresses."""
@@ -286,29 +292,35 @@ class ConfiningMonitor:
         self.sums[2] += 1
 
     def close_interval(self) -> None:
-        """At a sample: fold the interval's means into ``worst`` and start the next one."""
+        """At a sample: fold the interval's means into ``worst`` and ``asymmetry`` and start
+        the next interval."""
         left, right, steps = self.sums
         if steps:
-            self.worst = max(self.worst, abs(left / steps - self.target) / self.sigma_c,
-                             abs(right / steps - self.target) / self.sigma_c)
+            mean = 0.5 * (left + right) / steps
+            self.worst = max(self.worst, abs(mean - self.target) / self.sigma_c)
+            self.asymmetry = max(self.asymmetry, abs(left - right) / steps / self.sigma_c)
         self.sums = [0.0, 0.0, 0]
 
     def state(self) -> dict:
         """What a checkpoint keeps (the keyword arguments that rebuild it)."""
-        return {"sums": list(self.sums), "worst": self.worst}
+        return {"sums": list(self.sums), "worst": self.worst, "asymmetry": self.asymmetry}
 
 
 def warn_confining_stress(error: float) -> None:
-    """Warn when a side platen's total stress, averaged over a sample interval
+    """Warn when the side pair's mean total stress, averaged over a sample interval
     (:class:`ConfiningMonitor`), left its target by more than ``CONFINING_STRESS_TOLERANCE``
     of sigma_c."""
     if error > CONFINING_STRESS_TOLERANCE:
-        print(f"warning: the side platens' total stress departed from the confining stress "
-              f"by up to {error:.2f} of sigma_c (tolerance {CONFINING_STRESS_TOLERANCE}): "
-              "their servo cannot follow the fluid-stiffened specimen at this loading rate, "
-              "so the test is not at constant total confining stress (the paper's boundary "
-              "condition); lower [biaxial] inertial_number / platen_velocity (measured "
-              "departures: docs/status.md)", file=sys.stderr)
+        print(f"warning: the side platens' mean total stress departed from the confining "
+              f"stress by up to {error:.2f} of sigma_c (tolerance "
+              f"{CONFINING_STRESS_TOLERANCE}), averaged over a sample interval, so the test "
+              "was not at constant total confining stress (the paper's boundary condition) "
+              "throughout. Known causes (docs/status.md): a loading rate the servo cannot "
+              "follow through the stiff pore fluid (lower [biaxial] inertial_number / "
+              "platen_velocity), and a side platen crossing a lattice node, which disturbs "
+              "the pore pressure next to it by about sigma_c for some 1000 LBM steps on the "
+              "demo specimen whatever the rate",
+              file=sys.stderr)
 
 
 def measured_b(config: Config, beta: float) -> float:

@@ -113,7 +113,6 @@ from lbm.solver import (
     restore_particles,
     threads_for,
 )
-from lbm.walls import move_rectangle
 
 _PRECISIONS = {"fp64": np.float64, "fp32": np.float32}
 _HALF_DIAG = 0.5 * np.sqrt(3.0)
@@ -251,6 +250,7 @@ class ParallelFluid(PlatenMotion):
                                  0.0 if py > 1 or "y" in self.walls else ny, nz])
         # local index = global index - shift; the owned cells in local indices
         self._shift = np.array([x0 - gx, x0 - gx, y0 - gy, y0 - gy], dtype=np.int64)
+        self._cell_shift = self._shift[0::2].copy()
         self._window = np.array([gx, gx + self.owned[0], gy, gy + self.owned[1]],
                                 dtype=np.int64)
         self._wacc = np.zeros((nz, 4, 6))
@@ -548,25 +548,14 @@ class ParallelFluid(PlatenMotion):
         rho = self._owned_moments()[0]
         return self.comm.allreduce(float(rho.sum()), op=MPI.SUM) / float(np.prod(self.shape))
 
-    def _move_rectangle(self, new_rect, v_lu):
-        """Cover / uncover the owned cells, x platens first, then y platens, each after a full
-        halo exchange (a refilled cell next to a block face reads its neighbour's density
-        from the ghost layer), as one :func:`lbm.walls.move_rectangle` call does serially."""
-        x_first = self._rect.copy()
-        x_first[:2] = new_rect[:2]
-        if np.array_equal(new_rect, self._rect):
-            return
-        # in place: through the pull layout (an exact round trip, only at node crossings)
-        f = self._f if self.scheme == "pull" else self._inplace.array()
-        for target in (x_first, np.asarray(new_rect, dtype=np.int64)):
-            if np.array_equal(target, self._rect):
-                continue
-            self.exchange(f, full=True)
-            local = self._rect - self._shift
-            move_rectangle(f, local, target - self._shift, v_lu, self._strip, self._window)
-            self._rect = target.copy()
-        if self.scheme == "aa":
-            self._inplace.assign(f, streamed=self._inplace.streamed)
+    def _exchange_ghosts(self, f):
+        self.exchange(f, full=True)
+
+    def _sum_over_ranks(self, a):
+        from mpi4py import MPI
+        total = np.empty_like(a)
+        self.comm.Allreduce(a, total, op=MPI.SUM)
+        return total
 
     def _check(self):
         """Global instability check; every rank raises if any rank's statistics are bad (a

@@ -15,8 +15,10 @@ which cells through three hooks, and keeps its share of the books:
   z) and of the two sums of its pore pressure (:meth:`PlatenMotion.platen_pore_pressures_si`).
 
 Hooks of the host: ``_mean_density_lu()`` (the whole lattice's mean density),
-``_move_rectangle(new_rect, v_lu)`` (cover / uncover the cells of the process' share) and
-the attribute ``_keeps_books`` (this process holds the initial strip books).
+``_exchange_ghosts(f)`` (refresh whole ghost cells before cells are covered or refilled),
+``_sum_over_ranks(a)`` (an array summed over the processes), ``_cell_shift`` ((x, y): global
+minus local cell index) and the attribute ``_keeps_books`` (this process holds the initial
+strip books).
 """
 
 from __future__ import annotations
@@ -25,7 +27,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lbm.walls import fluid_rectangle, strip_offsets
+from lbm.walls import (
+    boundary_pore_terms,
+    fluid_rectangle,
+    move_rectangle,
+    pore_reference,
+    strip_offsets,
+)
 
 
 @dataclass(frozen=True)
@@ -118,6 +126,36 @@ class PlatenMotion:
             self._move_rectangle(new_rect, v_lu)
         self._platen_lu = pos_lu
         self._platen_v_lu = v_lu
+
+    def _move_rectangle(self, new_rect, v_lu):
+        """Cover / uncover cells so that the fluid rectangle becomes ``new_rect``
+        (:func:`lbm.walls.move_rectangle`): the x platens first, then the y platens over the
+        updated x range, each pass after a refresh of the ghost layers (a refilled cell
+        next to a block face reads its neighbour there) and with the pore density next to
+        each platen at that moment (:func:`lbm.walls.pore_reference`, summed in global
+        order, so that a decomposed lattice refills the cells as one process does, bit for
+        bit). Rare (a platen crossing a node), so the in-place scheme goes through the
+        pull layout, an exact round trip. Collective on a decomposed lattice."""
+        if np.array_equal(new_rect, self._rect):
+            return
+        f = self._f if self.scheme == "pull" else self._inplace.array()
+        shift = np.repeat(self._cell_shift, 2)
+        x_first = self._rect.copy()
+        x_first[:2] = new_rect[:2]
+        for target in (x_first, np.asarray(new_rect, dtype=np.int64)):
+            if np.array_equal(target, self._rect):
+                continue
+            self._exchange_ghosts(f)
+            local = self._rect - shift
+            terms = np.zeros((4, 2, self.shape[2], max(self.shape[:2])))
+            boundary_pore_terms(f, self._eps, local, self._window, self._cell_shift,
+                                "x" in self.walls, terms)
+            reference = pore_reference(self._sum_over_ranks(terms))
+            move_rectangle(f, local, target - shift, v_lu, self._strip, self._window,
+                           self._eps, reference)
+            self._rect = target.copy()
+        if self.scheme == "aa":
+            self._inplace.assign(f, streamed=self._inplace.streamed)
 
     def _wall_velocity(self):
         """Platen velocities for the moving-wall term, (4, 3) lattice units.

@@ -38,7 +38,7 @@ from lbm.solids import (
     numbered_as_given,
     row_order,
 )
-from lbm.walls import move_rectangle, wall_step
+from lbm.walls import wall_step
 
 MAGIC = 3.0 / 16.0
 #: z planes are split into this many chunks for the force sums (see psm_step)
@@ -232,14 +232,13 @@ class FluidSolver(PlatenMotion):
         the pull scheme (do not modify it), a copy in the in-place one."""
         return self._inplace.array() if self.scheme == "aa" else self._f
 
-    def _move_rectangle(self, new_rect, v_lu):
-        if self.scheme == "pull":
-            move_rectangle(self._f, self._rect, new_rect, v_lu, self._strip, self._window)
-        elif not np.array_equal(new_rect, self._rect):
-            # rare (a platen crossing a node): through the pull layout, an exact round trip
-            f = self._inplace.array()
-            move_rectangle(f, self._rect, new_rect, v_lu, self._strip, self._window)
-            self._inplace.assign(f, streamed=self._inplace.streamed)
+    _cell_shift = np.zeros(2, dtype=np.int64)
+
+    def _exchange_ghosts(self, f):
+        """One process: no ghost layers."""
+
+    def _sum_over_ranks(self, a):
+        return a
 
     def set_particles(self, positions, velocities, omegas, radii):
         """Set the particles (SI arrays (N,3), (N,3), (N,3), (N,)) and re-map the solids."""

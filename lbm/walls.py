@@ -17,13 +17,14 @@ populations this is directly the force relative to the reference pressure.
 
 Mass inside the platens (the undrained constraint). The lattice mass of the fluid
 rectangle changes only through (a) the moving-wall term and (b) cells that a platen
-covers (removed) or uncovers (refilled with the equilibrium at the neighbour's density
-and the platen velocity). Both are recorded per platen in ``strip[w]``: the mass the
-lattice holds in the strip between the lattice face of the rectangle and the true
-platen position. ``fluid mass = lattice mass of the rectangle - sum(strip)`` is then
-conserved up to round-off *by construction*; what the compression validation really
-checks is that nothing else leaks (corners, periodic wrap, PSM) and that the pressure
-rise matches ``(V0/V - 1)/beta``.
+covers (removed) or uncovers (refilled with the equilibrium at the platen velocity and
+the neighbour's density, blended towards the pore density next to the platen where a
+particle covers the neighbour, :func:`refill_cell`). Both are recorded per platen in
+``strip[w]``: the mass the lattice holds in the strip between the lattice face of the
+rectangle and the true platen position. ``fluid mass = lattice mass of the rectangle -
+sum(strip)`` is then conserved up to round-off *by construction*; what the compression
+validation really checks is that nothing else leaks (corners, periodic wrap, PSM) and
+that the pressure rise matches ``(V0/V - 1)/beta``.
 
 Why this method (measured/estimated, see docs/lbm.md): platens as PSM solids leak, since
 the fluid held inside a PSM solid is only forced to the solid velocity, not stopped, so
@@ -321,19 +322,88 @@ def row_mass(f, y, x0, x1):
 
 
 @njit(cache=True)
-def refill_cell(f, z, y, x, ys, xs, ux, uy):
-    """Fill cell (z, y, x) with the equilibrium at the density of (z, ys, xs), velocity (ux, uy, 0).
-
-    Returns the mass added.
-    """
+def cell_density(f, z, y, x):
+    """Lattice density of cell (z, y, x) (shifted populations), summed in direction order."""
     rho = 1.0
     for q in range(Q):
-        rho += f[q, z, ys, xs]
+        rho += f[q, z, y, x]
+    return rho
+
+
+@njit(cache=True)
+def refill_cell(f, eps, z, y, x, ys, xs, ux, uy, rho_pore):
+    """Fill cell (z, y, x) with the equilibrium at velocity (ux, uy, 0) and the density of
+    its neighbour (z, ys, xs) blended towards the pore density ``rho_pore`` by the
+    neighbour's particle covering: ``rho = rho_pore + (1 - eps_n) (rho_n - rho_pore)``
+    (``rho_n`` alone when ``rho_pore`` is NaN: no pore fluid next to the platen).
+
+    The lattice fluid inside a particle is not pore fluid (the PSM drives it at the solid
+    velocity, and next to a platen it is stretched or squeezed by hundreds of Pa); copied
+    into a refilled cell, which the particle covers only in part, it became pore fluid:
+    on the demo specimen one crossing of a side platen dropped the pore pressure next to it
+    from +11 to -100 Pa (sigma_c 50 Pa). Returns the mass added.
+    """
+    rho = cell_density(f, z, ys, xs)
+    if rho_pore == rho_pore:
+        wet = 1.0 - min(eps[0, z, ys, xs] + eps[1, z, ys, xs], 1.0)
+        rho = rho_pore + wet * (rho - rho_pore)
     usq = ux * ux + uy * uy
     for q in range(Q):
         eu = E[q, 0] * ux + E[q, 1] * uy
         f[q, z, y, x] = W[q] * (rho - 1.0 + rho * (3.0 * eu + 4.5 * eu * eu - 1.5 * usq))
     return rho
+
+
+@njit(cache=True)
+def boundary_pore_terms(f, eps, rect, window, shift, xwall, out):
+    """Per fluid cell next to each platen (the lines ``x = i0``, ``x = i1``, ``y = j0``,
+    ``y = j1`` of ``rect``, inside ``window``): ``out[w, 0, z, k]`` = its fluid fraction
+    ``1 - eps`` times its density deviation, ``out[w, 1, z, k]`` = the fluid fraction, at
+    ``k`` its global index along the platen (local index + ``shift``: (x, y) offsets).
+    ``out`` (4, 2, nz, L) is zero elsewhere, so that on a decomposed lattice the sum of the
+    ranks' arrays holds every cell exactly once (:func:`pore_reference`)."""
+    i0, i1, j0, j1 = rect[0], rect[1], rect[2], rect[3]
+    for w in range(4):
+        if w < 2:
+            x = rect[w]
+            if not (xwall and window[0] <= x < window[1]):
+                continue
+            for z in range(f.shape[1]):
+                for y in range(max(j0, window[2]), min(j1 + 1, window[3])):
+                    _pore_term(f, eps, z, y, x, out[w, :, z], y + shift[1])
+        else:
+            y = rect[w]
+            if not window[2] <= y < window[3]:
+                continue
+            for z in range(f.shape[1]):
+                for x in range(max(i0, window[0]), min(i1 + 1, window[1])):
+                    _pore_term(f, eps, z, y, x, out[w, :, z], x + shift[0])
+
+
+@njit(cache=True)
+def _pore_term(f, eps, z, y, x, out, k):
+    """``out[:, k]`` = cell (z, y, x)'s fluid fraction times its density deviation, and its
+    fluid fraction (:func:`boundary_pore_terms`)."""
+    wet = 1.0 - (eps[0, z, y, x] + eps[1, z, y, x])
+    out[0, k] = wet * (cell_density(f, z, y, x) - 1.0)
+    out[1, k] = wet
+
+
+@njit(cache=True)
+def pore_reference(terms):
+    """(4,) pore density next to each platen from :func:`boundary_pore_terms` (summed over
+    ranks): the fluid-fraction weighted mean density of the cells next to it, summed in
+    global order (the same on every decomposition); NaN where no pore fluid touches it."""
+    reference = np.full(4, np.nan)
+    for w in range(4):
+        dens, wet = 0.0, 0.0
+        for z in range(terms.shape[2]):
+            for k in range(terms.shape[3]):
+                dens += terms[w, 0, z, k]
+                wet += terms[w, 1, z, k]
+        if wet > 0.0:
+            reference[w] = 1.0 + dens / wet
+    return reference
 
 
 @njit(cache=True)
@@ -353,30 +423,32 @@ def _cover_row(f, y, rect, window):
 
 
 @njit(cache=True)
-def _refill_column(f, x, xs, rect, window, vw, strip, w):
+def _refill_column(f, eps, x, xs, rect, window, vw, strip, w, rho_pore):
     """Refill the column ``x`` of the rectangle inside ``window`` from column ``xs``."""
     if window[0] <= x < window[1]:
         for z in range(f.shape[1]):
             for y in range(max(rect[2], window[2]), min(rect[3] + 1, window[3])):
-                strip[w] += refill_cell(f, z, y, x, y, xs, vw[w, 0], vw[w, 1])
+                strip[w] += refill_cell(f, eps, z, y, x, y, xs, vw[w, 0], vw[w, 1], rho_pore)
 
 
 @njit(cache=True)
-def _refill_row(f, y, ys, rect, window, vw, strip, w):
+def _refill_row(f, eps, y, ys, rect, window, vw, strip, w, rho_pore):
     """Refill the row ``y`` of the rectangle inside ``window`` from row ``ys``."""
     if window[2] <= y < window[3]:
         for z in range(f.shape[1]):
             for x in range(max(rect[0], window[0]), min(rect[1] + 1, window[1])):
-                strip[w] += refill_cell(f, z, y, x, ys, x, vw[w, 0], vw[w, 1])
+                strip[w] += refill_cell(f, eps, z, y, x, ys, x, vw[w, 0], vw[w, 1], rho_pore)
 
 
 @njit(cache=True)
-def move_rectangle(f, rect, new_rect, vw, strip, window):
+def move_rectangle(f, rect, new_rect, vw, strip, window, eps, rho_pore):
     """Cover / uncover cells so that ``rect`` becomes ``new_rect``, keeping the mass books.
 
     A covered cell's lattice mass leaves the rectangle and is taken off ``strip[w]``; an
     uncovered cell is refilled (:func:`refill_cell`, from its neighbour towards the fluid,
-    at the platen velocity) and its mass added to ``strip[w]``, so that
+    at the platen velocity, the neighbour's density blended towards the pore density
+    ``rho_pore[w]`` next to platen ``w`` by its particle covering ``eps``, the solids' map
+    of the same cells) and its mass added to ``strip[w]``, so that
     ``lattice mass - sum(strip)`` is unchanged. x platens are moved first, then y platens
     (over the updated x range). ``rect`` (4,) int64 and ``strip`` (4,) are updated in place.
 
@@ -391,25 +463,29 @@ def move_rectangle(f, rect, new_rect, vw, strip, window):
             rect[0] += 1
         else:
             rect[0] -= 1
-            _refill_column(f, rect[0], rect[0] + 1, rect, window, vw, strip, 0)
+            _refill_column(f, eps, rect[0], rect[0] + 1, rect, window, vw, strip, 0,
+                         rho_pore[0])
     while rect[1] != new_rect[1]:                      # x-max
         if new_rect[1] < rect[1]:
             strip[1] -= _cover_column(f, rect[1], rect, window)
             rect[1] -= 1
         else:
             rect[1] += 1
-            _refill_column(f, rect[1], rect[1] - 1, rect, window, vw, strip, 1)
+            _refill_column(f, eps, rect[1], rect[1] - 1, rect, window, vw, strip, 1,
+                         rho_pore[1])
     while rect[2] != new_rect[2]:                      # y-min
         if new_rect[2] > rect[2]:
             strip[2] -= _cover_row(f, rect[2], rect, window)
             rect[2] += 1
         else:
             rect[2] -= 1
-            _refill_row(f, rect[2], rect[2] + 1, rect, window, vw, strip, 2)
+            _refill_row(f, eps, rect[2], rect[2] + 1, rect, window, vw, strip, 2,
+                         rho_pore[2])
     while rect[3] != new_rect[3]:                      # y-max
         if new_rect[3] < rect[3]:
             strip[3] -= _cover_row(f, rect[3], rect, window)
             rect[3] -= 1
         else:
             rect[3] += 1
-            _refill_row(f, rect[3], rect[3] - 1, rect, window, vw, strip, 3)
+            _refill_row(f, eps, rect[3], rect[3] - 1, rect, window, vw, strip, 3,
+                         rho_pore[3])

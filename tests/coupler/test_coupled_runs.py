@@ -63,12 +63,18 @@ def test_undrained_biaxial_conserves_fluid_mass_and_raises_pore_pressure(prepare
                 "B", "pore_pressure_initial", "pore_pressure_final", "lbm_steps",
                 "step_time_split", "confining_stress_error_max"):
         assert key in s
-    # the side platens' interval means stay within sigma_c of their target at I = 1e-2
-    # (measured 0.36; the demo specimen: 0.51 at I = 1e-2, 0.07 at I = 1e-3)
+    # the side pair's interval means stay within sigma_c of their target at I = 1e-2
+    # (measured MEASURED_PAIR; the demo specimen: MEASURED_DEMO)
     assert 0.0 < s["confining_stress_error_max"] < 1.0
+    assert s["confining_stress_asymmetry_max"] >= 0.0
     with h5py.File(s["output"], "r") as h5:
         ts = h5["timeseries"]
         assert len(ts["pore_pressure"]) == len(ts["axial_strain"]) >= 4
+        # the side pair moves symmetrically (coupler.platens, "confining"): equal inward
+        # speeds, so the specimen's centre stays put to round-off (1e-9 of a cell)
+        np.testing.assert_array_equal(ts["speed_left"][...], ts["speed_right"][...])
+        centre = 0.5 * (ts["position_left"][...] + ts["position_right"][...])
+        assert np.ptp(centre) < 1e-9 * config.fluid.dx
         assert "fluid" in h5 and len(h5["fluid"]) == 1
         # the fluid is introduced at rest (no force on the skeleton), then loads it
         seepage = ts["seepage_q"][...]

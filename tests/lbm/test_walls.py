@@ -76,30 +76,62 @@ def test_fluid_rectangle_rejects_platens_at_the_box_edge():
         fluid_rectangle([-0.3, 10.0, 2.0, 8.0], (12, 12, 3))
 
 
-def test_platen_pore_pressure_leaves_out_the_fluid_inside_particles():
-    # a sphere (radius 4 cells) overlapping the x-min platen; the lattice fluid at rest at
-    # pore pressure p1 (density 1 + 2^-13, exact in binary), except inside the cells the
-    # sphere covers fully, held at 1 + 2^-10 (the squeezed fluid of a loading contact,
-    # docs/status.md).
-    # The pore pressure on every platen is p1 to round-off (1e-12), as the fully covered
-    # cells weigh nothing; the momentum exchange passes their pressure to the x-min platen.
+PORE, SQUEEZED = 1.0 + 2.0**-13, 1.0 + 2.0**-10
+"""Lattice densities (exact in binary) of the pore fluid and of the fluid inside the cells a
+sphere covers fully (the squeezed fluid of a loading contact, docs/status.md)."""
+
+
+def _squeezed_sphere_against(platen, platens_lu):
+    """A 20 x 20 x 9 lattice with platens at ``platens_lu`` (cells), after one step at rest:
+    a sphere of radius 4 cells whose centre lies 3.2 cells inside platen ``platen`` (0: x-min,
+    1: x-max), the fluid at rest at ``PORE`` and ``SQUEEZED`` in the cells it covers fully.
+    Returns the solver and the fully covered cells."""
     n, r = 20, 4.0
     dx = UNITS.dx
     solver = FluidSolver((n, n, 9), UNITS, walls=True)
-    solver.set_platens(PlatenState(position=np.array([1.3, n - 1.7, 1.3, n - 1.7]) * dx,
-                                   velocity=np.zeros(4)))
-    x_min = solver.platen_positions_si()[0]
-    centre = np.array([[x_min + 0.8 * r * dx, 0.5 * n * dx, 4.5 * dx]])
+    solver.set_platens(PlatenState(position=np.asarray(platens_lu) * dx, velocity=np.zeros(4)))
+    wall = solver.platen_positions_si()[platen]
+    inward = 1.0 if platen == 0 else -1.0
+    centre = np.array([[wall + inward * 0.8 * r * dx, 0.5 * n * dx, 4.5 * dx]])
     solver.set_particles(centre, np.zeros((1, 3)), np.zeros((1, 3)), np.array([r * dx]))
-    covered = solver.solid_fraction() >= 1.0
-    assert covered[:, :, solver.fluid_cells()[2].start].any()
-    solver.set_equilibrium(np.where(covered, 1.0 + 2.0**-10, 1.0 + 2.0**-13), np.zeros(3))
     solver.step(1)
-    p1 = UNITS.density_lu_to_pressure_si(1.0 + 2.0**-13)
+    covered = solver.solid_fraction() >= 1.0
+    solver.set_equilibrium(np.where(covered, SQUEEZED, PORE), np.zeros(3))
+    return solver, covered
+
+
+def test_platen_pore_pressure_leaves_out_the_fluid_inside_particles():
+    # a sphere overlapping the x-min platen (_squeezed_sphere_against). The pore pressure on
+    # every platen is the pore fluid's p1 to round-off (1e-12), as the fully covered cells
+    # weigh nothing; the momentum exchange passes their pressure to the x-min platen.
+    solver, covered = _squeezed_sphere_against(0, [1.3, 18.3, 1.3, 18.3])
+    assert covered[:, :, solver.fluid_cells()[2].start].any()
+    solver.step(1)
+    p1 = UNITS.density_lu_to_pressure_si(PORE)
     np.testing.assert_allclose(solver.platen_pore_pressures_si(), p1, rtol=1e-12)
-    length_z = (solver.platen_positions_si()[3] - solver.platen_positions_si()[2]) * 9 * dx
+    positions = solver.platen_positions_si()
+    length_z = (positions[3] - positions[2]) * 9 * UNITS.dx
     exchange = -solver.platen_forces_si()[0, 0] / length_z
     assert exchange > 1.1 * p1
+
+
+def test_a_refilled_column_holds_pore_fluid_not_the_fluid_inside_a_particle():
+    # a sphere overlapping the x-max platen (_squeezed_sphere_against), which then steps out
+    # across a cell centre. Every refilled cell takes the pore density (round-off, 1e-15):
+    # its neighbour's where that is pore fluid, the pore density next to the platen where
+    # the sphere covers the neighbour (copied, the squeezed fluid became pore fluid:
+    # SQUEEZED there). The fluid mass between the platens (strip books) is kept to round-off.
+    solver, covered = _squeezed_sphere_against(1, [1.3, 16.4, 1.3, 18.3])
+    old_column = solver.fluid_cells()[2].stop - 1
+    assert covered[:, :, old_column].any()
+    m0 = solver.fluid_mass_lu()
+    moved = solver.platen_positions_si() + np.array([0.0, 0.6, 0.0, 0.0]) * UNITS.dx
+    solver.set_platens(PlatenState(position=moved, velocity=np.zeros(4)))
+    assert solver.fluid_cells()[2].stop - 1 == old_column + 1
+    rows = solver.fluid_cells()[1]
+    refilled = solver.density_lu()[:, rows, old_column + 1]
+    np.testing.assert_allclose(refilled, PORE, rtol=0, atol=1e-15)
+    assert abs(solver.fluid_mass_lu() / m0 - 1) < 1e-14
 
 
 @pytest.mark.parametrize("xwall", [True, False])
