@@ -121,9 +121,14 @@ def min_gap(packing: Packing) -> float:
     return float(min(gaps))
 
 
-MAX_WALL_OVERLAP = 0.1
+MAX_WALL_OVERLAP = 0.5
 """Largest sphere-platen overlap, as a fraction of the radius, that :func:`check_walls`
-accepts in a specimen file (consolidated at the paper's stresses: ~1e-2)."""
+accepts in a specimen file. Consolidated with Table 1's stiffness the loaded platen contacts
+overlap by ~1e-2 of the radius at 50 Pa and up to 0.11 at 150 Pa (the demo specimen, 0.31
+at 500 Pa): 0.1, the limit before, refused specimens that ``demlbm prepare`` had just made
+at 150 Pa. Half a radius is past any loaded contact and short of a sphere outside the
+platens (and within the ``coupler.fluid.BEHIND_PLATEN_CELLS`` behind a platen at 6 cells
+per diameter)."""
 
 
 def check_walls(packing: Packing, source: str) -> None:

@@ -60,6 +60,17 @@ def test_domain_holds_platens_long_enough_for_liggghts_mesh_check():
     assert domain.hi[0] - domain.lo[0] > domain.platen_length
 
 
+def test_a_platen_pressed_into_the_spheres_as_a_loaded_contact_is_accepted():
+    """The top platen lowered until the spheres under it overlap it by at most 0.3 of their
+    radius (the demo specimen at 500 Pa with Table 1's stiffness: 0.31; 0.11 at 150 Pa,
+    which the limit of 0.1 before refused) is a consolidated specimen, not a misplaced one."""
+    packing = loose_packing(_spec(), seed=3)
+    y, r = packing.positions[:, 1], packing.radii
+    x0, x1, y0, _ = packing.walls
+    pressed = dataclasses.replace(packing, walls=(x0, x1, y0, float(np.max(y + 0.7 * r))))
+    check_walls(pressed, "specimen.h5")
+
+
 @pytest.mark.parametrize(
     ("walls", "fragment"),
     [
