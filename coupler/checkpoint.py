@@ -29,7 +29,8 @@ from coupler.platens import NAMES, Platens
 
 DEM_FILE = "dem.restart"
 STATE_FILE = "state.h5"
-_PLATEN_FIELDS = ("position", "speed", "target_stress", "external_force", "force", "integral")
+_PLATEN_FIELDS = ("position", "speed", "target_stress", "external_force", "force", "integral",
+                  "target_speed", "ramp_start", "ramp_time")
 
 
 def checkpoint_dir(output: Path) -> Path:

@@ -366,6 +366,13 @@ class CouplingConfig:
     bounce-back momentum of every cell next to it, the lattice fluid inside touching
     particles included; biased in a sheared packing, docs/status.md)."""
 
+    loading_ramp_crossings: float = 2.0
+    """The axial platens of the undrained test reach V_N over this many acoustic crossing
+    times of the specimen's width (``W / c_s``), linearly, instead of at once; 0 starts them
+    at V_N, as the paper states. At once, the pore fluid answers with a pressure wave of
+    ``rho_f c_s V_N`` (demo specimen, I = 1e-3: the side platens' total stress fell to 28.5
+    Pa of 50 during the first 40 LBM steps; over 2 crossings, to 47.0). The strain lost is
+    ``V_N * ramp / H``, 3e-5 there."""
     remap_distance: float = 0.0
     """Distance, in cells, a particle centre may move from where the spheres were last
     mapped onto the lattice before they are mapped again (:class:`lbm.solids.MappingReuse`);
@@ -394,6 +401,9 @@ class CouplingConfig:
         _positive(s, self, "bvalue_stress_increment_rel", "mach_limit", "bvalue_max_time")
         if self.control_steps < 1:
             _fail(s, "control_steps", self.control_steps, "must be a positive integer")
+        if not self.loading_ramp_crossings >= 0.0:
+            _fail(s, "loading_ramp_crossings", self.loading_ramp_crossings,
+                  "must be 0 (start at V_N) or positive")
         if self.checkpoint_interval < 1:
             _fail(s, "checkpoint_interval", self.checkpoint_interval, "must be positive")
 

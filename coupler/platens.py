@@ -9,7 +9,9 @@ on), and runs the interval.  Positions are LIGGGHTS' own (the moved reference po
 
 Control modes of a platen (velocities are *inward*, positive = compressing):
 
-``velocity``  a prescribed speed (V_N of the biaxial test).
+``velocity``  a prescribed speed (V_N of the biaxial test), reached at once or over a
+              linear ramp (``ramp_time``; the speed of each control interval is the ramp's
+              value at its middle).
 ``stress``    a servo on the normal stress: the target can change at any time, and an
               external force (e.g. the fluid's, coupled mode) is added to the particles'
               force.  The inward speed is ``gain * dN / (k T)``, capped at ``max_speed``:
@@ -80,6 +82,12 @@ class Platen:
     force: float = 0.0
     integral: float = 0.0
     """Time integral of the servo's force error (N s), its integral (I) term."""
+    target_speed: float = 0.0
+    """Speed a velocity-controlled platen ramps up to (m/s)."""
+    ramp_start: float = 0.0
+    """Time the ramp began (s, the controller's clock)."""
+    ramp_time: float = 0.0
+    """Duration of the ramp (s); 0: the target speed at once."""
 
     @property
     def axis(self) -> int:
@@ -201,10 +209,23 @@ class Platens:
 
     # ---------------------------------------------------------------- control
 
-    def set_velocity(self, names, speed: float) -> None:
-        """Velocity control: inward speed ``speed`` (m/s) for the named platens."""
+    def set_velocity(self, names, speed: float, ramp_time: float = 0.0) -> None:
+        """Velocity control: inward speed ``speed`` (m/s) for the named platens, reached
+        linearly over ``ramp_time`` (s) from now (0: at once)."""
+        if not ramp_time >= 0.0:
+            raise ValueError(f"ramp_time must be 0 or positive, got {ramp_time!r}")
         for n in names:
-            self.platens[n].mode, self.platens[n].speed = "velocity", float(speed)
+            p = self.platens[n]
+            p.mode, p.target_speed = "velocity", float(speed)
+            p.ramp_start, p.ramp_time = self.time, float(ramp_time)
+            p.speed = self._ramped_speed(p, 0.0)
+
+    @staticmethod
+    def _ramped_speed(p: Platen, elapsed: float) -> float:
+        """Speed of a velocity-controlled platen ``elapsed`` s after its ramp began."""
+        if p.ramp_time <= 0.0 or elapsed >= p.ramp_time:
+            return p.target_speed
+        return p.target_speed * max(elapsed, 0.0) / p.ramp_time
 
     def set_stress(self, names, target: float, mode: str = "stress") -> None:
         """Stress control towards ``target`` (Pa, compression positive); may change any time
@@ -273,6 +294,9 @@ class Platens:
             held = control_interval or interval
             confining = [p for p in self.platens.values() if p.mode == "confining"]
             pair_error = np.mean([self._force_error(p) for p in confining]) if confining else 0.0
+            for p in self.platens.values():
+                if p.mode == "velocity":
+                    p.speed = self._ramped_speed(p, self.time + 0.5 * held - p.ramp_start)
             for p in self.platens.values():
                 if p.mode == "stress":
                     p.speed = self._servo_speed(p, self._force_error(p), held)

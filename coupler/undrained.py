@@ -153,7 +153,8 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
         checkpoint=ckpt if restart else None)
     platens = run.platens
     if not restart:
-        platens.set_velocity(("bottom", "top"), v_n)
+        ramp = config.coupling.loading_ramp_crossings * platens.width / run.units.cs
+        platens.set_velocity(("bottom", "top"), v_n, ramp_time=ramp)
         platens.set_stress(("left", "right"), sigma_c + run.initial_pore_pressure,
                            mode="confining")
     writer = run.dem.lmp.rank == 0
@@ -276,7 +277,8 @@ class ConfiningMonitor:
     The interval means keep a sustained trough between two samples, which the samples alone
     miss, and leave out the fluid's acoustic oscillation and the start-up wave of the first
     steps. Single steps depart much further: on the demo specimen at I = 1e-3, up to 0.44
-    sigma_c during the first 40 LBM steps."""
+    sigma_c during the first 40 LBM steps with the axial platens started at V_N at once, 0.06
+    with the loading ramp (``[coupling] loading_ramp_crossings``)."""
 
     target: float
     sigma_c: float

@@ -38,6 +38,7 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
         ({"fluid": {"grid_offset": [0.5]}}, "[fluid] grid_offset"),
         ({"coupling": {"remap_distance": 0.5}}, "[coupling] remap_distance = 0.5: must be in"),
         ({"coupling": {"remap_distance": -1e-3}}, "[coupling] remap_distance"),
+        ({"coupling": {"loading_ramp_crossings": -1.0}}, "[coupling] loading_ramp_crossings"),
         ({"coupling": {"bvalue_compressibilities": [-1e-6]}},
          "[coupling] bvalue_compressibilities"),
         ({"specimens": {}}, "did you mean [specimen]"),

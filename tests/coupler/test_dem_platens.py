@@ -44,3 +44,26 @@ def test_external_force_is_added_to_the_particle_force(dem_run):
     for name in NAMES:
         assert platens.stress(name, include_external=True) == pytest.approx(sigma, rel=0.02)
         assert platens.stress(name) == pytest.approx(0.5 * sigma, rel=0.05)
+
+
+def test_a_velocity_ramp_moves_the_platen_by_its_integral(dem_run):
+    """V_N reached linearly over a ramp of 10 control intervals: each interval's speed is the
+    ramp's value at its middle, so after the ramp and 5 more intervals at V_N LIGGGHTS has
+    moved the platen by V_N (ramp / 2 + 5 intervals), the ramp's exact integral (1e-9
+    relative: the positions are LIGGGHTS' own)."""
+    config, run = dem_run
+    platens = run.platens
+    steps = config.biaxial.control_steps
+    interval = steps * run.lmp.timestep
+    v_n = 1e-4 * platens.height / interval       # 1e-4 of the height per interval
+    start = platens.platens["top"].position
+    platens.set_velocity(("top",), v_n, ramp_time=10 * interval)
+    speeds = []
+    for _ in range(15):
+        platens.advance(steps)
+        speeds.append(platens.platens["top"].speed)
+    assert speeds[0] == pytest.approx(0.05 * v_n, rel=1e-12)
+    assert speeds[9] == pytest.approx(0.95 * v_n, rel=1e-12)
+    assert speeds[10:] == [v_n] * 5
+    travel = start - platens.platens["top"].position
+    assert travel == pytest.approx(v_n * (5 + 5) * interval, rel=1e-9)
