@@ -4,9 +4,9 @@ A checkpoint is a directory ``<output>/<run>.checkpoint/`` holding
 
 * ``dem.restart``: LIGGGHTS ``write_restart`` (particles, velocities, contact history);
 * ``state.h5``: ``/lattice/<name>`` every array of :meth:`lbm.solver.FluidSolver.state`,
-  ``/platens`` attrs (position, speed, mode, area feed-forward, target stress, external
-  force per platen; the platen controller's clock and step count; initial width, height,
-  area) and
+  ``/platens`` attrs (per platen: position, speed, mode, target stress, external and
+  particle force, the servo's integral, the velocity ramp's target speed, start and
+  duration; the platen controller's clock and step count; initial width, height, area) and
   ``/progress`` attrs (the loop's own counters: samples written, next snapshot, ...).
 
 Both files are written to temporary names and renamed, so a run killed while writing a
@@ -81,6 +81,10 @@ def read_checkpoint(directory: Path) -> tuple[dict, dict, dict]:
 def restore_platens(platens: Platens, attrs: dict) -> None:
     """Put the controller back in its checkpointed state (positions are LIGGGHTS' own after
     the walls are re-created at them; speeds, modes and targets come from here)."""
+    missing = [f"{n}_{k}" for n in NAMES for k in _PLATEN_FIELDS if f"{n}_{k}" not in attrs]
+    if missing:
+        raise ValueError(f"the checkpoint lacks the platen state {', '.join(missing[:3])} ...: "
+                         "it was written by an older demlbm; run again without --restart")
     for name in NAMES:
         p = platens.platens[name]
         for k in _PLATEN_FIELDS:

@@ -371,7 +371,7 @@ class CouplingConfig:
     times of the specimen's width (``W / c_s``), linearly, instead of at once; 0 starts them
     at V_N, as the paper states. At once, the pore fluid answers with a pressure wave of
     ``rho_f c_s V_N`` (demo specimen, I = 1e-3: the side platens' total stress fell to 28.5
-    Pa of 50 during the first 40 LBM steps; over 2 crossings, to 47.0). The strain lost is
+    Pa of 50 during the first 40 LBM steps; over 2 crossings, to 46.9). The strain lost is
     ``V_N * ramp / H``, 3e-5 there."""
     remap_distance: float = 0.0
     """Distance, in cells, a particle centre may move from where the spheres were last
@@ -401,9 +401,9 @@ class CouplingConfig:
         _positive(s, self, "bvalue_stress_increment_rel", "mach_limit", "bvalue_max_time")
         if self.control_steps < 1:
             _fail(s, "control_steps", self.control_steps, "must be a positive integer")
-        if not self.loading_ramp_crossings >= 0.0:
+        if not (self.loading_ramp_crossings >= 0.0 and math.isfinite(self.loading_ramp_crossings)):
             _fail(s, "loading_ramp_crossings", self.loading_ramp_crossings,
-                  "must be 0 (start at V_N) or positive")
+                  "must be 0 (start at V_N) or a positive finite number")
         if self.checkpoint_interval < 1:
             _fail(s, "checkpoint_interval", self.checkpoint_interval, "must be positive")
 

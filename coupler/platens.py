@@ -211,9 +211,9 @@ class Platens:
 
     def set_velocity(self, names, speed: float, ramp_time: float = 0.0) -> None:
         """Velocity control: inward speed ``speed`` (m/s) for the named platens, reached
-        linearly over ``ramp_time`` (s) from now (0: at once)."""
-        if not ramp_time >= 0.0:
-            raise ValueError(f"ramp_time must be 0 or positive, got {ramp_time!r}")
+        linearly from rest over ``ramp_time`` (s) from now (0: at once)."""
+        if not (ramp_time >= 0.0 and np.isfinite(ramp_time)):
+            raise ValueError(f"ramp_time must be 0 or a positive finite time, got {ramp_time!r}")
         for n in names:
             p = self.platens[n]
             p.mode, p.target_speed = "velocity", float(speed)
@@ -232,6 +232,7 @@ class Platens:
         (the servo's integral term is kept, so a change of target is followed smoothly).
         ``mode="confining"`` (the side pair of the undrained test) drives the pair by its
         mean error and adds the constant-area feed-forward (module docstring)."""
+        names = list(names)
         if mode not in ("stress", "confining"):
             raise ValueError(f"stress control mode must be 'stress' or 'confining', got {mode!r}")
         if mode == "confining" and sorted(names) != ["left", "right"]:
@@ -239,6 +240,10 @@ class Platens:
         for n in names:
             p = self.platens[n]
             p.mode, p.target_stress = mode, float(target)
+        if mode == "confining":   # one integral for the pair, or it would slide the specimen
+            shared = 0.5 * sum(self.platens[n].integral for n in names)
+            for n in names:
+                self.platens[n].integral = shared
 
     def set_constant_area(self) -> None:
         """DEM-CV rule for the side platens: width follows area0 / height, area0 the area now."""
@@ -293,6 +298,9 @@ class Platens:
         if control:
             held = control_interval or interval
             confining = [p for p in self.platens.values() if p.mode == "confining"]
+            if len(confining) not in (0, 2):
+                raise RuntimeError(f"the confining mode needs both side platens; only "
+                                   f"{confining[0].name} is in it")
             pair_error = np.mean([self._force_error(p) for p in confining]) if confining else 0.0
             for p in self.platens.values():
                 if p.mode == "velocity":

@@ -79,7 +79,9 @@ the rectangle shifted to local indices). The pass pulls only the populations tha
 face, so the ordinary halo serves it, corners included. Covering or uncovering cells (a
 platen crossing a cell centre, known to all ranks at once) refills a cell from its neighbour
 towards the fluid, possibly across a block face: x platens move first, then y platens,
-each after a full (all ``Q``) halo exchange, which is what one serial call does. Each rank
+each after a full (all ``Q``) halo exchange and an ``Allreduce`` of the pore density next to
+each platen (summed in global cell order, so every decomposition refills as the serial
+solver's two passes do, :meth:`lbm.platen_motion.PlatenMotion._move_rectangle`). Each rank
 keeps its share of the strip books (rank 0 also the initial strips) and of the platen
 forces: the books are summed when read (``fluid_mass_lu``), the platen forces in the same
 ``Allreduce`` as the particle forces. Measured (``tests/lbm/mpi_walls_check.py``, 200

@@ -6,7 +6,7 @@ The platen geometry is global and the same on every process: positions and veloc
 cell-index coordinates of the whole lattice (``_platen_lu``, ``_platen_v_lu``) and the
 fluid rectangle ``_rect`` (global inclusive indices, :func:`lbm.walls.fluid_rectangle`).
 What is per process is the share of the lattice a process updates: the host class says
-which cells through three hooks, and keeps its share of the books:
+which cells through the hooks below, and keeps its share of the books:
 
 * ``_strip`` (4,): this process' share of the strip books of :mod:`lbm.walls` (the whole
   books on one process; on a decomposed lattice rank 0 also holds the initial strips and
@@ -18,7 +18,8 @@ Hooks of the host: ``_mean_density_lu()`` (the whole lattice's mean density),
 ``_exchange_ghosts(f)`` (refresh whole ghost cells before cells are covered or refilled),
 ``_sum_over_ranks(a)`` (an array summed over the processes), ``_cell_shift`` ((x, y): global
 minus local cell index) and the attribute ``_keeps_books`` (this process holds the initial
-strip books).
+strip books). The mixin also reads the host's ``_window`` (its owned cells, local indices),
+``_eps`` (the particle map), ``scheme`` and the populations ``_f`` or ``_inplace``.
 """
 
 from __future__ import annotations

@@ -339,9 +339,10 @@ def refill_cell(f, eps, z, y, x, ys, xs, ux, uy, rho_pore):
 
     The lattice fluid inside a particle is not pore fluid (the PSM drives it at the solid
     velocity, and next to a platen it is stretched or squeezed by hundreds of Pa); copied
-    into a refilled cell, which the particle covers only in part, it became pore fluid:
-    on the demo specimen one crossing of a side platen dropped the pore pressure next to it
-    from +11 to -100 Pa (sigma_c 50 Pa). Returns the mass added.
+    into a refilled cell, which the particle covers only in part, it became pore fluid: on
+    the demo specimen the pore pressure read next to a side platen jumped from +12 to -38 Pa
+    at the crossing step itself (sigma_c 50 Pa; continuous now). The drop that follows
+    within 20 steps is another matter, still open (docs/status.md). Returns the mass added.
     """
     rho = cell_density(f, z, ys, xs)
     if rho_pore == rho_pore:

@@ -49,15 +49,19 @@ def test_the_pair_mean_is_held_while_the_sides_differ():
 
 
 def test_a_checkpointed_monitor_continues_its_interval():
-    """The state survives a JSON checkpoint mid-interval: the restarted monitor ends the
-    interval with the same means as the uninterrupted one."""
+    """The state survives a JSON checkpoint mid-interval, after a closed interval: the
+    restarted monitor keeps the closed interval's worst and asymmetry (0.3 sigma_c apart,
+    40 / 55 Pa) and ends the open one with the same means as the uninterrupted one (a pair
+    mean 8% low, sides 0.16 apart, smaller than the closed interval's 0.3)."""
     whole = ConfiningMonitor(target=50.0, sigma_c=50.0)
     first = ConfiningMonitor(target=50.0, sigma_c=50.0)
     for m in (whole, first):
+        m.add(SidePlatens(40.0, 55.0))
+        m.close_interval()
         m.add(SidePlatens(40.0, 50.0))
     resumed = ConfiningMonitor(50.0, 50.0, **json.loads(json.dumps(first.state())))
     for m in (whole, resumed):
         m.add(SidePlatens(44.0, 50.0))
         m.close_interval()
     assert resumed.worst == whole.worst == pytest.approx(0.08, rel=1e-12)
-    assert resumed.asymmetry == whole.asymmetry == pytest.approx(0.16, rel=1e-12)
+    assert resumed.asymmetry == whole.asymmetry == pytest.approx(0.3, rel=1e-12)

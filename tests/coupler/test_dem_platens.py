@@ -67,3 +67,27 @@ def test_a_velocity_ramp_moves_the_platen_by_its_integral(dem_run):
     assert speeds[10:] == [v_n] * 5
     travel = start - platens.platens["top"].position
     assert travel == pytest.approx(v_n * (5 + 5) * interval, rel=1e-9)
+
+
+def test_the_confining_pair_moves_as_one_and_needs_both_sides(dem_run):
+    """Switched from two servos (whose integrals differ after loading) to the confining mode,
+    the side pair shares one integral and one error, so both take the same speed at every
+    control; one side taken out of the mode leaves the other alone, which is refused."""
+    config, run = dem_run
+    platens = run.platens
+    sigma = config.specimen.confining_stress
+    platens.set_stress(("left", "right"), 1.2 * sigma)
+    for _ in range(3):
+        platens.advance(config.biaxial.control_steps)
+    left, right = platens.platens["left"], platens.platens["right"]
+    assert left.integral != right.integral
+    platens.set_stress(("left", "right"), sigma, mode="confining")
+    assert left.integral == right.integral
+    for _ in range(3):
+        platens.advance(config.biaxial.control_steps)
+        assert left.speed == right.speed
+    platens.set_velocity(("left",), 0.0)
+    with pytest.raises(RuntimeError, match="needs both side platens"):
+        platens.advance(config.biaxial.control_steps)
+    with pytest.raises(ValueError, match="side pair"):
+        platens.set_stress(("left", "top"), sigma, mode="confining")

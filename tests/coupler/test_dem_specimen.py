@@ -69,6 +69,10 @@ def test_a_platen_pressed_into_the_spheres_as_a_loaded_contact_is_accepted():
     x0, x1, y0, _ = packing.walls
     pressed = dataclasses.replace(packing, walls=(x0, x1, y0, float(np.max(y + 0.7 * r))))
     check_walls(pressed, "specimen.h5")
+    # 0.6 of a radius, past the limit of half a radius, is refused
+    cut = dataclasses.replace(packing, walls=(x0, x1, y0, float(np.max(y + 0.4 * r))))
+    with pytest.raises(ConfigError, match="overlaps a platen by 0.6 of its radius"):
+        check_walls(cut, "specimen.h5")
 
 
 @pytest.mark.parametrize(

@@ -8,7 +8,7 @@ from lbm.lattice import OPP, E
 from lbm.solver import FluidSolver, PlatenState
 from lbm.units import UnitConverter
 from lbm.validation import run_compression, run_couette, run_poiseuille
-from lbm.walls import fluid_rectangle, perimeter_cells
+from lbm.walls import fluid_rectangle, perimeter_cells, pore_reference
 
 UNITS = UnitConverter.from_tau(dx=0.123e-6, nu=1.12e-6, rho=1000.0, tau=1.0)
 
@@ -116,22 +116,45 @@ def test_platen_pore_pressure_leaves_out_the_fluid_inside_particles():
 
 
 def test_a_refilled_column_holds_pore_fluid_not_the_fluid_inside_a_particle():
-    # a sphere overlapping the x-max platen (_squeezed_sphere_against), which then steps out
-    # across a cell centre. Every refilled cell takes the pore density (round-off, 1e-15):
-    # its neighbour's where that is pore fluid, the pore density next to the platen where
-    # the sphere covers the neighbour (copied, the squeezed fluid became pore fluid:
-    # SQUEEZED there). The fluid mass between the platens (strip books) is kept to round-off.
+    # a sphere overlapping the x-max platen (_squeezed_sphere_against), the cells it covers
+    # in part at a third density, PARTIAL; the platen then steps out across a cell centre.
+    # The pore density next to the platen is the old boundary column's mean density weighted
+    # by the fluid fraction 1 - eps (the fully covered cells weigh nothing); each refilled
+    # cell takes its neighbour's density blended towards it by the neighbour's covering:
+    # rho_ref + (1 - eps_n) (rho_n - rho_ref), to 1e-10 (the covering fractions are float32;
+    # the blend itself is ~4e-4). Copied, the squeezed fluid became pore fluid (SQUEEZED
+    # next to the covered cells, off by 8.5e-4). The fluid mass between the platens (strip
+    # books) is kept to round-off.
     solver, covered = _squeezed_sphere_against(1, [1.3, 16.4, 1.3, 18.3])
-    old_column = solver.fluid_cells()[2].stop - 1
-    assert covered[:, :, old_column].any()
+    eps = np.minimum(solver.solid_fraction(), 1.0)
+    partial = (eps > 0.0) & ~covered
+    density = np.where(covered, SQUEEZED, np.where(partial, 1.0 + 2.0**-11, PORE))
+    solver.set_equilibrium(density, np.zeros(3))
+    _, rows, columns = solver.fluid_cells()
+    old_column = columns.stop - 1
+    assert covered[:, rows, old_column].any() and partial[:, rows, old_column].any()
+    wet = 1.0 - eps[:, rows, old_column]
+    reference = (wet * density[:, rows, old_column]).sum() / wet.sum()
+    expected = reference + wet * (density[:, rows, old_column] - reference)
     m0 = solver.fluid_mass_lu()
     moved = solver.platen_positions_si() + np.array([0.0, 0.6, 0.0, 0.0]) * UNITS.dx
     solver.set_platens(PlatenState(position=moved, velocity=np.zeros(4)))
     assert solver.fluid_cells()[2].stop - 1 == old_column + 1
-    rows = solver.fluid_cells()[1]
     refilled = solver.density_lu()[:, rows, old_column + 1]
-    np.testing.assert_allclose(refilled, PORE, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(refilled, expected, rtol=0, atol=1e-10)
     assert abs(solver.fluid_mass_lu() / m0 - 1) < 1e-14
+
+
+def test_the_pore_reference_weighs_by_fluid_fraction_and_is_nan_without_pore_fluid():
+    # pure logic: platen 0's line holds densities 1.1 (fluid fraction 0.25) and 1.3 (0.75):
+    # weighted mean 1.25; platen 1's line is covered (no pore fluid): NaN; platens 2 and 3
+    # hold nothing either
+    terms = np.zeros((4, 2, 1, 2))
+    terms[0, :, 0, 0] = (0.25 * 0.1, 0.25)
+    terms[0, :, 0, 1] = (0.75 * 0.3, 0.75)
+    reference = pore_reference(terms)
+    assert reference[0] == pytest.approx(1.25, rel=1e-15)
+    assert np.isnan(reference[1:]).all()
 
 
 @pytest.mark.parametrize("xwall", [True, False])
