@@ -132,10 +132,12 @@ def open_coupled_run(config: Config, log_path: Path, *, compressibility: float |
     plan = TimeStepPlan.plan(units.dt, config.timestep)
     check_parameters(config, units, plan.dem_dt, max_solid_speed)
     packing, restart, _ = load_specimen(config)
-    if not math.isclose(packing.thickness, config.specimen.thickness, rel_tol=1e-9):
+    # the same tolerance as a whole number of cells (coupler.fluid.slab_cells): a dx given
+    # to 8 digits made 17 cells 6e-9 thicker than the prepared slab, and was refused
+    if not math.isclose(packing.thickness, config.specimen.thickness, rel_tol=1e-6):
         raise ConfigError(
             f"[specimen] thickness_factor: the prepared specimen's slab is "
-            f"{packing.thickness:.6e} m thick, the configuration's {config.specimen.thickness:.6e}"
+            f"{packing.thickness:.9e} m thick, the configuration's {config.specimen.thickness:.9e}"
             " m (a whole number of [fluid] dx); re-run 'demlbm prepare' with this "
             "configuration")
     progress, lattice_state, platen_attrs = {}, None, None

@@ -159,3 +159,21 @@ def _copy_specimen(base, config):
     config.run.path.mkdir(parents=True, exist_ok=True)
     for name in ("specimen.h5", "specimen.restart"):
         shutil.copy(base.run.path / name, config.run.path / name)
+
+
+def test_a_dx_given_to_eight_digits_opens_the_prepared_slab(prepared):
+    """The slab's cells from a dx rounded to 8 digits: the configuration's slab 5e-9 thicker
+    than the prepared one (which a tolerance of 1e-9 refused) opens, as a whole number of
+    cells does to 1e-6 (``coupler.fluid.slab_cells``); 1e-4 thicker is refused, naming the
+    fix."""
+    from coupler.coupled_run import open_coupled_run
+
+    base = coupled_config(prepared[0])
+    cells = round(base.specimen.thickness / base.fluid.dx)
+    close = coupled_config(prepared[0], fluid={"dx": base.specimen.thickness / cells
+                                               * (1 + 5e-9)})
+    run, _ = open_coupled_run(close, close.run.path / "dx_rounded.log")
+    run.close()
+    far = coupled_config(prepared[0], fluid={"dx": base.specimen.thickness / cells * (1 + 1e-4)})
+    with pytest.raises(ConfigError, match="re-run 'demlbm prepare'"):
+        open_coupled_run(far, far.run.path / "dx_far.log")
