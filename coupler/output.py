@@ -25,7 +25,9 @@ Layout (SI units; compression positive; 2D tensors are (.., 2, 2) with 0 = x, 1 
                                    total_stress_<platen>, fluid_mass_lu,
                                    fluid_mass_change_rel, seepage_sxx/_syy/_q (the
                                    hydrodynamic forces' stress on the skeleton, Pa),
-                                   seconds_<part>, lbm_step;
+                                   lattice_edge_<platen> (index of the fluid cells next
+                                   to it: a change is a node crossing), seconds_<part>,
+                                   lbm_step;
                                    callers may add any further column (NaN-padded).
     /snapshots/<nnn>/          attrs: axial_strain, time; datasets as in /particles plus
                                    stress (N,2,2) Pa; <nnn> = 000, 001, ...

@@ -86,7 +86,9 @@ def fluid_columns(run: CoupledRun) -> dict[str, float]:
     each platen (particles + fluid), the fluid's normal stress on the axial (top, bottom)
     and the lateral (left, right) platens, the seepage stress of the hydrodynamic forces
     on the particles (:func:`coupler.stress.seepage_stress`; ``seepage_q`` = (yy - xx) / 2,
-    positive when it adds to the axial load), and seconds per LBM step of each part."""
+    positive when it adds to the axial load), the lattice cell next to each platen
+    (``lattice_edge_<platen>``: a change between two samples is a node crossing), and
+    seconds per LBM step of each part."""
     platens = run.platens
     row = run.fluid_row()
     for n in NAMES:
@@ -100,6 +102,8 @@ def fluid_columns(run: CoupledRun) -> dict[str, float]:
                                  platens.area * platens.thickness)
     row["seepage_sxx"], row["seepage_syy"] = float(seepage[0, 0]), float(seepage[1, 1])
     row["seepage_q"] = 0.5 * (row["seepage_syy"] - row["seepage_sxx"])
+    for n, edge in zip(NAMES, run.solver.fluid_edges(), strict=True):
+        row[f"lattice_edge_{n}"] = float(edge)
     for key, value in run.stepper.timer.split().items():
         row[f"seconds_{key}"] = value
     return row

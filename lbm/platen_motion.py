@@ -216,6 +216,13 @@ class PlatenMotion:
             rho = 1.0 + sums[:, 0] / sums[:, 1]
         return self.units.density_lu_to_pressure_si(rho)
 
+    def fluid_edges(self):
+        """(4,) int: global cell index of the fluid cells next to the x-min, x-max, y-min and
+        y-max platens (the fluid rectangle); an entry changes when that platen crosses a
+        cell centre (docs/status.md: the crossings of the side platens disturb the pore
+        pressure next to them)."""
+        return self._rect.copy()
+
     def platen_positions_si(self):
         """(4,) m: current platen positions (x-min, x-max, y-min, y-max)."""
         u = self.units

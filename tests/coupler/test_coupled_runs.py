@@ -77,6 +77,11 @@ def test_undrained_biaxial_conserves_fluid_mass_and_raises_pore_pressure(prepare
         np.testing.assert_array_equal(ts["speed_left"][...], ts["speed_right"][...])
         centre = 0.5 * (ts["position_left"][...] + ts["position_right"][...])
         assert np.ptp(centre) < 1e-9 * config.fluid.dx
+        # the lattice's fluid rectangle spans the specimen to within a cell on each axis
+        cells_x = ts["lattice_edge_right"][...] - ts["lattice_edge_left"][...] + 1
+        cells_y = ts["lattice_edge_top"][...] - ts["lattice_edge_bottom"][...] + 1
+        assert np.all(np.abs(cells_x * config.fluid.dx - ts["width"][...]) <= config.fluid.dx)
+        assert np.all(np.abs(cells_y * config.fluid.dx - ts["height"][...]) <= config.fluid.dx)
         assert "fluid" in h5 and len(h5["fluid"]) == 1
         # the fluid is introduced at rest (no force on the skeleton), then loads it
         seepage = ts["seepage_q"][...]
