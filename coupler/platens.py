@@ -305,12 +305,12 @@ class Platens:
             for p in self.platens.values():
                 if p.mode == "velocity":
                     p.speed = self._ramped_speed(p, self.time + 0.5 * held - p.ramp_start)
+            feed_forward = self._area_feed_forward()   # from the axial speeds just chosen
             for p in self.platens.values():
                 if p.mode == "stress":
                     p.speed = self._servo_speed(p, self._force_error(p), held)
                 elif p.mode == "confining":
-                    p.speed = (self._servo_speed(p, pair_error, held)
-                               + self._area_feed_forward())
+                    p.speed = self._servo_speed(p, pair_error, held) + feed_forward
             side = self._area_speed(held)
             for p in self.platens.values():
                 if p.mode == "area":

@@ -135,8 +135,10 @@ class PlatenMotion:
         next to a block face reads its neighbour there) and with the pore density next to
         each platen at that moment (:func:`lbm.walls.pore_reference`, summed in global
         order, so that a decomposed lattice refills the cells as one process does, bit for
-        bit). Rare (a platen crossing a node), so the in-place scheme goes through the
-        pull layout, an exact round trip. Collective on a decomposed lattice."""
+        bit). Not the pore-pressure books of the wall pass (``_platen_force``): those are of
+        the step before the x pass, and each rank sums its share in its own order. Rare (a
+        platen crossing a node), so the in-place scheme goes through the pull layout, an
+        exact round trip. Collective on a decomposed lattice."""
         if np.array_equal(new_rect, self._rect):
             return
         f = self._f if self.scheme == "pull" else self._inplace.array()

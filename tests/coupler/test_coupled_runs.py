@@ -63,12 +63,13 @@ def test_undrained_biaxial_conserves_fluid_mass_and_raises_pore_pressure(prepare
                 "B", "pore_pressure_initial", "pore_pressure_final", "lbm_steps",
                 "step_time_split", "confining_stress_error_max"):
         assert key in s
-    # the side pair's interval means stay within sigma_c of their target at I = 1e-2
-    # (measured 0.28; the demo specimen: 0.20 at I = 1e-2 to 0.4%, 0.030 at I = 1e-3 to 0.05%)
-    assert 0.0 < s["confining_stress_error_max"] < 1.0
-    # the pore pressure next to the two sides differs (measured 0.14 of sigma_c), less than
-    # sigma_c
-    assert 0.0 < s["confining_stress_asymmetry_max"] < 1.0
+    # the side pair's interval means stay within half of sigma_c of their target at
+    # I = 1e-2 (measured 0.28, 0.35 without the loading ramp; the demo specimen: 0.20 at
+    # I = 1e-2 to 0.4%, 0.030 at I = 1e-3 to 0.05%)
+    assert 0.0 < s["confining_stress_error_max"] < 0.5
+    # the pore pressure next to the two sides differs (measured 0.14 of sigma_c), by less
+    # than half of sigma_c
+    assert 0.0 < s["confining_stress_asymmetry_max"] < 0.5
     with h5py.File(s["output"], "r") as h5:
         ts = h5["timeseries"]
         assert len(ts["pore_pressure"]) == len(ts["axial_strain"]) >= 4
