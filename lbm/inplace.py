@@ -71,7 +71,7 @@ class InPlacePopulations:
             if increments[q] != 0.0:
                 self._direction(q if self.streamed else OPP[q])[...] += increments[q]
 
-    def step(self, tau, omega_m, eps, ids, centres, vels, omegas, period, acc, stats,
+    def step(self, tau, omega_m, eps, ids, centres, vels, omegas, period, acc, u2_limit, stats,
              platens=None, bulk=None, window=None):
         """One time step (:func:`lbm.kernels.inplace.inplace_step`); PSM where ``eps`` covers
         cells when there are particles (``centres`` not empty), else BGK.
@@ -81,8 +81,9 @@ class InPlacePopulations:
         :class:`lbm.parallel.ParallelFluid`). ``platens``: None, or ``(rect, xwall, vw,
         wacc)`` as in :func:`lbm.walls.wall_step`; then ``bulk`` is the interior of the fluid
         rectangle, and :func:`lbm.inplace_walls.inplace_wall_step` updates its perimeter.
-        ``stats`` (nz, 3) out: the statistics of the instability check over the cells of
-        ``bulk`` and the perimeter (:func:`lbm.kernels.bgk.bgk_step`).
+        ``u2_limit``, ``stats`` (nz,) out: the instability check's limit and its count of
+        unstable cells over the cells of ``bulk`` and the perimeter
+        (:func:`lbm.kernels.bgk.bgk_step`).
         """
         nz, ny, nx = self.shape
         odd = not self.streamed
@@ -98,11 +99,11 @@ class InPlacePopulations:
             perimeter_densities(self.buf, nz, ny, nx, self.streamed, cells, slots,
                                 self._rho_perimeter)
         inplace_step(self.buf, self.stride, nz, ny, nx, odd, tau, omega_m, len(centres) > 0,
-                     eps, ids, centres, vels, omegas, period, bulk, acc, stats)
+                     eps, ids, centres, vels, omegas, period, bulk, acc, u2_limit, stats)
         if platens is not None:
             inplace_wall_step(self.buf, nz, ny, nx, odd, self._rho_perimeter, cells, slots,
                               walled, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels,
-                              omegas, period, acc, wacc, stats)
+                              omegas, period, acc, wacc, u2_limit, stats)
         self.streamed = not self.streamed
 
     def view(self):

@@ -136,12 +136,12 @@ def perimeter_densities(buf, nz, ny, nx, streamed, cells, slots, rho):
 @njit(cache=True, fastmath=FASTMATH, _nrt=False)
 def _update_plane(buf, odd, rho, z, nz, ny, nx, cells, slots, walled, rect, xwall, vw, vn, tau,
                   omega_m, eps, ids, centres, vels, omegas, period, pulled, mom, sol, out, acc,
-                  chunk, wacc, st):
+                  chunk, wacc, u2_limit, stats):
     """The perimeter cells ``cells`` of plane ``z``: gather with bounce-back, collide
-    (:func:`lbm.walls.collide_gathered_row`, forces into ``acc[chunk]``, statistics into
-    ``st``), store for the next step. Each cell stores only into slots it read itself, so
-    gathering the whole plane first is race-free. Compiled without reference counting, as
-    :func:`lbm.walls.wall_step`'s plane function (see there).
+    (:func:`lbm.walls.collide_gathered_row`, forces into ``acc[chunk]``, unstable cells
+    counted into ``stats[z]``), store for the next step. Each cell stores only into slots
+    it read itself, so gathering the whole plane first is race-free. Compiled without
+    reference counting, as :func:`lbm.walls.wall_step`'s plane function (see there).
 
     Slots (``slots`` of :func:`perimeter_links`, ``-q`` the direction opposite ``q``): the
     incoming ``q`` is ``C_q`` of the neighbour ``x - e_q``, which in an odd step sits in
@@ -174,7 +174,7 @@ def _update_plane(buf, odd, rho, z, nz, ny, nx, cells, slots, walled, rect, xwal
                 pulled[q, k] = buf[src]
         pore_pressure_books(eps, z, y, x, rect, xwall, rho[z, y, x], wacc)
     collide_gathered_row(pulled, z, cells, n, tau, omega_m, eps, ids, centres, vels, omegas,
-                         period, mom, sol, acc, chunk, out, st)
+                         period, mom, sol, acc, chunk, out, u2_limit, stats)
     for k in range(n):
         for q in range(Q):
             buf[_own_slot(slots, k, q, odd, bases)] = out[q, k]
@@ -182,13 +182,14 @@ def _update_plane(buf, odd, rho, z, nz, ny, nx, cells, slots, walled, rect, xwal
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
 def inplace_wall_step(buf, nz, ny, nx, odd, rho, cells, slots, walled, rect, xwall, vw, tau,
-                      omega_m, eps, ids, centres, vels, omegas, period, acc, wacc, stats):
+                      omega_m, eps, ids, centres, vels, omegas, period, acc, wacc, u2_limit,
+                      stats):
     """Update the perimeter cells ``cells`` of the fluid rectangle ``rect`` (with their link
     table ``slots``, ``walled`` of :func:`perimeter_links`) in an odd or even in-place step
     (after :func:`lbm.kernels.inplace.inplace_step` on the interior, with the same ``acc``
-    chunks and ``stats``, to which the perimeter cells' statistics are added). ``rho`` from
-    :func:`perimeter_densities` before the step; ``wacc`` (nz, 4, 6) out, ``stats`` (nz, 3)
-    in/out, and the other parameters, as in :func:`lbm.walls.wall_step`."""
+    chunks and ``stats``, to which the perimeter cells' count of unstable cells is added).
+    ``rho`` from :func:`perimeter_densities` before the step; ``wacc`` (nz, 4, 6) out,
+    ``stats`` (nz,) in/out, and the other parameters, as in :func:`lbm.walls.wall_step`."""
     n = len(cells)
     vn = wall_normal_velocities(cells, rect, xwall, vw, tau, eps, ids, centres, vels, omegas,
                                 period)
@@ -202,4 +203,4 @@ def inplace_wall_step(buf, nz, ny, nx, odd, rho, cells, slots, walled, rect, xwa
         for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
             _update_plane(buf, odd, rho, z, nz, ny, nx, cells, slots, walled, rect, xwall, vw,
                           vn, tau, omega_m, eps, ids, centres, vels, omegas, period, pulled, mom,
-                          sol, out, acc, c, wacc[z], stats[z])
+                          sol, out, acc, c, wacc[z], u2_limit, stats)

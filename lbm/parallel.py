@@ -24,9 +24,9 @@ One step
 2. The unmodified fused kernel (:func:`lbm.kernels.bgk.bgk_step` or
    :func:`lbm.kernels.psm.psm_step`) runs on the local array. Its periodic wrap pulls
    wrong data only into the ghost layers, which step 1 refreshes before they are read.
-3. Optional body force, swap, global instability check (``Allreduce`` of the per-plane
-   statistics, every ``check_every`` steps). The kernels fold the statistics of the owned
-   fluid cells only (the ``box`` of the bulk kernel and the owned perimeter cells), never
+3. Optional body force, swap, global instability check (``Allreduce`` of the number of
+   unstable cells, every ``check_every`` steps). The kernels count the unstable cells among
+   the owned fluid cells only (the ``box`` of the bulk kernel and the owned perimeter cells), never
    the ghost layers, whose periodic wrap pulls wrong data; a rank that owns no fluid cells
    contributes nothing.
 
@@ -246,7 +246,7 @@ class ParallelFluid(PlatenMotion):
         self._eps = full_on_line((2, nz, lny, lnx), np.float32, 0)
         self._ids = full_on_line((2, nz, lny, lnx), np.int32, -1)
         self.mapping = MappingReuse(remap_distance_lu)
-        self._stats = np.zeros((nz, 3))
+        self._stats = np.zeros(nz)
         # periodic (minimum image) only along whole axes without platens
         self._period = np.array([0.0 if px > 1 or "x" in self.walls else nx,
                                  0.0 if py > 1 or "y" in self.walls else ny, nz])
@@ -563,17 +563,9 @@ class ParallelFluid(PlatenMotion):
         """Global instability check; every rank raises if any rank's statistics are bad (a
         rank's statistics and the cell it names are its owned fluid cells', the cell in
         global indices)."""
-        from mpi4py import MPI
-        st = self._stats
-        finite = bool(np.isfinite(st[:, 2]).all())
-        mine = np.array([-st[:, 0].min() if finite else np.inf,
-                         st[:, 1].max() if finite else np.inf, 0.0 if finite else 1.0])
-        glob = np.empty(3)
-        self.comm.Allreduce(mine, glob, op=MPI.MAX)
-        rmin, u2max, bad = -glob[0], glob[1], glob[2]
-        if bad == 0.0 and rmin > 0.0 and u2max <= (self.mach_limit**2) * CS2:
+        if self._sum_over_ranks(np.array([self._stats.sum()]))[0] == 0.0:
             return
-        check_stats(st, self.step_count, self.mach_limit, self._populations,  # raises here
+        check_stats(self._stats, self.step_count, self.mach_limit, self._populations,  # raises
                     self.fluid_cells(), (0, self._shift[2], self._shift[0]))
         raise LatticeInstability(f"step {self.step_count}: the lattice became unstable on "
                                  f"another rank (rank {self.rank} is clean)")

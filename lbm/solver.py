@@ -23,7 +23,7 @@ import time
 import numba
 import numpy as np
 
-from lbm.diagnostics import check_stats
+from lbm.diagnostics import check_stats, speed_limit_u2
 from lbm.fields import add_body_force, body_force_increments, moments, set_equilibrium
 from lbm.inplace import InPlacePopulations
 from lbm.kernels.bgk import bgk_step
@@ -109,22 +109,24 @@ def collide_stream(lattice, solids: bool, bulk, rect) -> None:
     """One step of :class:`FluidSolver` or :class:`lbm.parallel.ParallelFluid` on its local
     arrays: the fused collide-and-stream (PSM with ``solids``, Eqs. 20-24, else BGK, Eq. 13),
     the moving platens (rectangle ``rect`` in local cells), the body force, the swap of ``f``
-    and ``g``. Particle forces are summed into ``lattice._acc`` and the statistics of the
-    instability check into ``lattice._stats`` over the ``bulk`` cells (``x0, x1, y0, y1``: the
-    owned interior of the fluid rectangle, all owned cells without platens) and the perimeter
-    cells of ``lattice._window``."""
+    and ``g``. Particle forces are summed into ``lattice._acc``, and the unstable cells of
+    the instability check counted into ``lattice._stats``, over the ``bulk`` cells (``x0, x1,
+    y0, y1``: the owned interior of the fluid rectangle, all owned cells without platens)
+    and the perimeter cells of ``lattice._window``."""
     tau = lattice.units.tau
+    u2_limit = speed_limit_u2(lattice.mach_limit)
     if solids:
         psm_step(lattice._f, lattice._g, tau, lattice._omega_m, lattice._eps, lattice._ids,
                  lattice._centres, lattice._vels, lattice._omegas, lattice._period, bulk,
-                 lattice._acc, lattice._stats)
+                 lattice._acc, u2_limit, lattice._stats)
     else:
-        bgk_step(lattice._f, lattice._g, 1.0 / tau, lattice._omega_m, bulk, lattice._stats)
+        bgk_step(lattice._f, lattice._g, 1.0 / tau, lattice._omega_m, bulk, u2_limit,
+                 lattice._stats)
     if lattice.walls:
         wall_step(lattice._f, lattice._g, rect, "x" in lattice.walls, lattice._wall_velocity(),
                   tau, lattice._omega_m, lattice._eps, lattice._ids, lattice._centres,
                   lattice._vels, lattice._omegas, lattice._period, lattice._acc, lattice._wacc,
-                  lattice._window, lattice._stats)
+                  lattice._window, u2_limit, lattice._stats)
     if lattice._body_force.any():
         add_body_force(lattice._g, body_force_increments(lattice._body_force))
     lattice._f, lattice._g = lattice._g, lattice._f
@@ -133,13 +135,14 @@ def collide_stream(lattice, solids: bool, bulk, rect) -> None:
 def collide_stream_in_place(lattice, bulk, rect) -> None:
     """The in-place twin of :func:`collide_stream` (``lattice._inplace``, :mod:`lbm.inplace`):
     the bulk kernel on the ``bulk`` cells (the interior of the fluid rectangle, where it also
-    sums the particle forces and the statistics), the platens' perimeter pass on the cells of
-    ``lattice._window``, the body force."""
+    sums the particle forces and counts the unstable cells), the platens' perimeter pass on
+    the cells of ``lattice._window``, the body force."""
     platens = (rect, "x" in lattice.walls, lattice._wall_velocity(),
                lattice._wacc) if lattice.walls else None
     lattice._inplace.step(lattice.units.tau, lattice._omega_m, lattice._eps, lattice._ids,
                           lattice._centres, lattice._vels, lattice._omegas, lattice._period,
-                          lattice._acc, lattice._stats, platens, bulk, lattice._window)
+                          lattice._acc, speed_limit_u2(lattice.mach_limit), lattice._stats,
+                          platens, bulk, lattice._window)
     if lattice._body_force.any():
         lattice._inplace.add_to_directions(body_force_increments(lattice._body_force))
 
@@ -208,7 +211,7 @@ class FluidSolver(PlatenMotion):
         self._eps = full_on_line((2, nz, ny, nx), np.float32, 0)
         self._ids = full_on_line((2, nz, ny, nx), np.int32, -1)
         self.mapping = MappingReuse(remap_distance_lu)
-        self._stats = np.zeros((nz, 3))
+        self._stats = np.zeros(nz)
         self._wacc = np.zeros((nz, 4, 6))
         self._period = np.array([0.0 if "x" in self.walls else nx,
                                  0.0 if "y" in self.walls else ny, nz], dtype=np.float64)

@@ -51,7 +51,7 @@ from lbm.kernels.rows import (
     M_RHO,
     M_U2,
     collide_psm_row,
-    fold_stats,
+    count_unstable,
     lever_arm,
     moments_row,
     rigid_velocity,
@@ -324,12 +324,12 @@ def pore_pressure_books(eps, z, y, x, rect, xwall, rho_w, wacc):
 
 @njit(cache=True, fastmath=FASTMATH, _nrt=False)
 def collide_gathered_row(buf, z, cells, n, tau, omega_m, eps, ids, centres, vels, omegas,
-                         period, mom, sol, acc, chunk, out, st):
+                         period, mom, sol, acc, chunk, out, u2_limit, stats):
     """Collide the gathered incoming populations ``buf[:, :n]`` of the perimeter cells
     ``cells[:n]`` (``y, x``) of plane ``z`` into ``out[:, :n]``, with the forces of the
-    particles that cover them into ``acc[chunk]``, and fold their statistics into the plane's
-    ``st`` (3,) (:func:`lbm.kernels.rows.fold_stats`, after the bulk kernel's; the
-    pre-collision moments ``mom`` (6, n), the same quantity as the bulk's).
+    particles that cover them into ``acc[chunk]``, and add the number of them that fail the
+    instability check to ``stats[z]`` (:func:`lbm.kernels.rows.count_unstable`, after the
+    bulk kernel's count; from the pre-collision moments ``mom`` (6, n), as the bulk's).
 
     One call per plane, so that the row functions' loops run over all its perimeter cells,
     not over the one or two cells of a row next to the x platens. Every cell takes the PSM
@@ -338,14 +338,14 @@ def collide_gathered_row(buf, z, cells, n, tau, omega_m, eps, ids, centres, vels
     its blocks on MPI ranks (``tests/lbm/mpi_walls_check.py``: bit-identical along y)."""
     moments_row(buf, n, mom)
     m = mom.shape[1]
-    fold_stats(mom.reshape(-1), M_RHO * m, M_U2 * m, n, st)
+    stats[z] += count_unstable(mom.reshape(-1), M_RHO * m, M_U2 * m, n, u2_limit)
     solid_row(eps, ids, z, cells, n, mom, tau, centres, vels, omegas, period, sol, acc, chunk)
     collide_psm_row(buf, n, mom, sol, 1.0 / tau, omega_m, out)
 
 
 @njit(cache=True, fastmath=FASTMATH, _nrt=False)
 def _update_plane(f, g, z, cells, rect, xwall, vw, vn, tau, omega_m, eps, ids, centres, vels,
-                  omegas, period, buf, mom, sol, out, acc, chunk, wacc, st):
+                  omegas, period, buf, mom, sol, out, acc, chunk, wacc, u2_limit, stats):
     """The perimeter cells ``cells`` of plane ``z``: gather from ``f`` with bounce-back,
     collide, write to ``g``. Compiled without reference counting: its atomic increments,
     at every call of a helper that takes arrays, each waited for the loads before it, which
@@ -355,7 +355,7 @@ def _update_plane(f, g, z, cells, rect, xwall, vw, vn, tau, omega_m, eps, ids, c
         _gather_cell_walls(f, z, cells[k, 0], cells[k, 1], k, rect, xwall, vw, vn, eps, buf,
                            wacc)
     collide_gathered_row(buf, z, cells, n, tau, omega_m, eps, ids, centres, vels, omegas,
-                         period, mom, sol, acc, chunk, out, st)
+                         period, mom, sol, acc, chunk, out, u2_limit, stats)
     for k in range(n):
         for q in range(Q):
             g[q, z, cells[k, 0], cells[k, 1]] = out[q, k]
@@ -363,7 +363,7 @@ def _update_plane(f, g, z, cells, rect, xwall, vw, vn, tau, omega_m, eps, ids, c
 
 @njit(parallel=True, cache=True, fastmath=FASTMATH)
 def wall_step(f, g, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels, omegas, period, acc,
-              wacc, window, stats):
+              wacc, window, u2_limit, stats):
     """Redo the update of the perimeter cells of the fluid rectangle with the platens.
 
     Call after the bulk kernel of the same step (same ``f``, ``g``, ``acc``, ``stats``; forces
@@ -388,9 +388,11 @@ def wall_step(f, g, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels, omeg
     window : (4,) int64
         ``x0, x1, y0, y1``: only perimeter cells with ``x0 <= x < x1``, ``y0 <= y < y1`` are
         updated (the whole array on one process, the owned cells of a block otherwise).
-    stats : (nz, 3) float64, in/out
-        The bulk kernel's statistics of this step (:func:`lbm.kernels.bgk.bgk_step`); the
-        perimeter cells' are folded in.
+    u2_limit : float
+        As in :func:`lbm.kernels.bgk.bgk_step`.
+    stats : (nz,) float64, in/out
+        The bulk kernel's count of unstable cells of this step
+        (:func:`lbm.kernels.bgk.bgk_step`); the perimeter cells' are added.
     Other parameters as in :func:`lbm.kernels.psm.psm_step`.
     """
     nz = f.shape[1]
@@ -407,7 +409,8 @@ def wall_step(f, g, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels, omeg
         out = np.empty((Q, n), g.dtype)
         for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
             _update_plane(f, g, z, cells, rect, xwall, vw, vn, tau, omega_m, eps, ids, centres,
-                          vels, omegas, period, buf, mom, sol, out, acc, c, wacc[z], stats[z])
+                          vels, omegas, period, buf, mom, sol, out, acc, c, wacc[z], u2_limit,
+                          stats)
 
 
 @njit(cache=True)

@@ -10,7 +10,7 @@ from lbm.kernels.rows import (
     S,
     box_range,
     collide_block,
-    fold_stats,
+    count_unstable,
     row_buffer,
     row_offsets,
     store_block,
@@ -20,7 +20,7 @@ from lbm.lattice import Q
 
 
 @njit(parallel=True, cache=True, **OPT)
-def bgk_step(f, g, omega, omega_m, box, stats):
+def bgk_step(f, g, omega, omega_m, box, u2_limit, stats):
     """One time step ``g = collide(stream(f))`` on the whole box.
 
     Parameters
@@ -39,9 +39,12 @@ def bgk_step(f, g, omega, omega_m, box, stats):
         rectangle with platens (the wall pass answers for its perimeter; the cells inside the
         platens are collided and streamed but decoupled), the owned cells of a block of
         :class:`lbm.parallel.ParallelFluid` (not its ghost layers), else the whole box.
-    stats : (nz, 3) float64, out
-        Per z plane, over the cells of ``box``: min density, max ``u.u`` (pre-collision
-        moments) and a NaN-propagating sum (:func:`lbm.kernels.rows.fold_stats`).
+    u2_limit : float
+        Largest ``u.u`` the instability check allows, ``(Ma_max c_s)^2`` (lattice units).
+    stats : (nz,) float64, out
+        Per z plane, the number of cells of ``box`` whose pre-collision moments fail the
+        instability check: density not positive, ``u.u`` above ``u2_limit``, or NaN
+        (:func:`lbm.kernels.rows.unstable`).
 
     Each row is processed in blocks of at most ``rows.S`` cells: the 15 pulled populations
     are read straight from ``f``, the collided cells (computed in the type of ``f``) go to a
@@ -61,17 +64,14 @@ def bgk_step(f, g, omega, omega_m, box, stats):
         base = np.empty(Q, np.int64)
         pend = np.empty(Q * LINE_BYTES // 4, f.dtype)
         pnext = np.full(Q, -1, np.int64)
-        st = stats[z]
-        st[0] = np.inf
-        st[1] = 0.0
-        st[2] = 0.0
+        stats[z] = 0.0
         for y in range(ny):
             row_offsets(z, y, nz, ny, nx, wrap, base)
             for xb in range(0, nx, S):
                 n = min(S, nx - xb)
                 lo, hi = box_range(box, y, xb, n)
                 collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, False)
-                fold_stats(ob, R_RHO * S + lo, R_U2 * S + lo, hi - lo, st)
+                stats[z] += count_unstable(ob, R_RHO * S + lo, R_U2 * S + lo, hi - lo, u2_limit)
                 store_block(ob, gg, base, xb, n, stream, off, pend, pnext)
         if stream:
             flush_rows(gg, off, pend, pnext)

@@ -43,7 +43,6 @@ from lbm.kernels.rows import (
     R_B2,
     R_BT,
     R_RHO,
-    R_U2,
     R_UX,
     R_UY,
     R_UZ,
@@ -54,11 +53,11 @@ from lbm.kernels.rows import (
     _psm15,
     block_has_solid,
     block_scratch,
-    fold_stats,
     force_block,
     inverse_period,
     row_buffer,
     solid_block,
+    unstable,
 )
 
 #: padding (bytes) added to each direction's stride, see the module notes; 9 lines
@@ -123,20 +122,20 @@ def _opposite(v):
 
 @njit(inline="always", **OPT)
 def _moments_out(ob, i, r):
-    """Column ``i`` of the moment rows of ``ob`` from a cell function's result ``r``."""
+    """Column ``i`` of the rows of ``ob`` that :func:`lbm.kernels.rows.force_block` reads
+    (density and velocity) from a cell function's result ``r``."""
     ob[uint64(R_RHO * S + i)] = r[15]
     ob[uint64(R_UX * S + i)] = r[16]
     ob[uint64(R_UY * S + i)] = r[17]
     ob[uint64(R_UZ * S + i)] = r[18]
-    ob[uint64(R_U2 * S + i)] = r[19]
     return r
 
 
 @njit(inline="always", **OPT)
-def _bgk(v, om, omm, ob, i):
+def _bgk(v, om, omm):
     """BGK/TRT collision (Eq. 13) of one cell from its 15 incoming populations ``v``."""
-    return _moments_out(ob, i, _bgk15(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8],
-                                      v[9], v[10], v[11], v[12], v[13], v[14], om, omm))
+    return _bgk15(v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11],
+                  v[12], v[13], v[14], om, omm)
 
 
 @njit(inline="always", **OPT)
@@ -189,13 +188,19 @@ def _shift(lo, d):
 
 @njit(**NOALIAS)
 def _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels, omegas,
-           period, iperiod, window, acc, chunk, st, ob, scratch):
+           period, iperiod, window, acc, chunk, u2_limit, stats, ob, scratch):
     """The rows of plane ``z`` in ``window`` (see :func:`inplace_step`): per block of at most
     ``S`` cells of a row, the PSM solid data (:func:`lbm.kernels.rows.solid_block`) where it
     is covered, the cells (direction array r at ``offs[r] + i``; the module notes say what it
-    holds in an odd and an even step; the moments go to ``ob``), the force sums into
-    ``acc[chunk]`` and the statistics into ``st``. ``scratch`` is the block's int64 scratch
-    (:func:`lbm.kernels.rows.block_scratch`: the slot-1 runs and the second-slot cells)."""
+    holds in an odd and an even step; a PSM cell's moments go to ``ob``), the force sums into
+    ``acc[chunk]`` and the number of unstable cells into ``stats[z]``. ``scratch`` is the
+    block's int64 scratch (:func:`lbm.kernels.rows.block_scratch`: the slot-1 runs and the
+    second-slot cells).
+
+    The unstable cells are counted in the cell loops, in registers
+    (:func:`lbm.kernels.rows.unstable`). Storing each cell's density and ``u.u`` to ``ob``
+    for a fold after the loop had made the BGK cells 1.2-1.4x slower in fp32 at 208^3 on
+    2 threads (``docs/lbm-performance.md``, 2026-12-22)."""
     vol = nz * ny * nx
     for y in range(window[2], window[3]):
         row = _offsets(z, y, nz, ny, nx, odd)
@@ -204,6 +209,7 @@ def _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels, 
             e0 = (z * ny + y) * nx + xb
             solid = psm and block_has_solid(epsf, e0, vol, n)
             m1 = m = 0
+            bad = typed(0.0, om)
             if solid:
                 m1, m = solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels,
                                     omegas, period, iperiod, ob, scratch)
@@ -221,25 +227,33 @@ def _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels, 
                     offs = _shift(_wrapped(row, x, nx), xb)
                 if odd and solid:
                     for i in range(i0, i1):
-                        _store(fs, offs, i, _psm(_opposite(_load(fs, offs, i)), om, omm, ob, i))
+                        r = _psm(_opposite(_load(fs, offs, i)), om, omm, ob, i)
+                        _store(fs, offs, i, r)
+                        bad += unstable(r[15], r[19], u2_limit)
                 elif odd:
                     for i in range(i0, i1):
-                        _store(fs, offs, i, _bgk(_opposite(_load(fs, offs, i)), om, omm, ob, i))
+                        r = _bgk(_opposite(_load(fs, offs, i)), om, omm)
+                        _store(fs, offs, i, r)
+                        bad += unstable(r[15], r[19], u2_limit)
                 elif solid:
                     for i in range(i0, i1):
-                        _store(fs, offs, i, _opposite(_psm(_load(fs, offs, i), om, omm, ob, i)))
+                        r = _psm(_load(fs, offs, i), om, omm, ob, i)
+                        _store(fs, offs, i, _opposite(r))
+                        bad += unstable(r[15], r[19], u2_limit)
                 else:
                     for i in range(i0, i1):
-                        _store(fs, offs, i, _opposite(_bgk(_load(fs, offs, i), om, omm, ob, i)))
+                        r = _bgk(_load(fs, offs, i), om, omm)
+                        _store(fs, offs, i, _opposite(r))
+                        bad += unstable(r[15], r[19], u2_limit)
             if solid:
                 force_block(ob, idsf, e0, vol, 0, n, xb, y, z, centres, period,
                             iperiod, acc, chunk, scratch, m1, m)
-            fold_stats(ob, R_RHO * S, R_U2 * S, n, st)
+            stats[z] += np.float64(bad)
 
 
 @njit(parallel=True, cache=True, **OPT)
 def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, centres, vels,
-                 omegas, period, window, acc, stats):
+                 omegas, period, window, acc, u2_limit, stats):
     """One AA step (odd or even, see the module notes) of the cells in ``window``.
 
     Parameters
@@ -261,7 +275,7 @@ def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, cent
         interior of the fluid rectangle with platens (:mod:`lbm.inplace_walls` updates its
         perimeter and adds its statistics), the owned part of it on a block of
         :class:`lbm.parallel.ParallelFluid`.
-    eps, ids, centres, vels, omegas, period, acc, stats
+    eps, ids, centres, vels, omegas, period, acc, u2_limit, stats
         As in :func:`lbm.kernels.psm.psm_step` (``acc`` is zeroed).
     """
     vol = nz * ny * nx
@@ -269,6 +283,7 @@ def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, cent
     omega = 1.0 / tau
     om = typed(omega, buf)
     omm = typed(omega_m, buf)
+    lim = typed(u2_limit, buf)
     tm = tau - 0.5
     iperiod = inverse_period(period)
     epsf = eps.reshape(-1)
@@ -279,9 +294,6 @@ def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, cent
         ob = row_buffer(buf)
         scratch = block_scratch()
         for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
-            st = stats[z]
-            st[0] = np.inf
-            st[1] = 0.0
-            st[2] = 0.0
+            stats[z] = 0.0
             _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels,
-                   omegas, period, iperiod, window, acc, c, st, ob, scratch)
+                   omegas, period, iperiod, window, acc, c, lim, stats, ob, scratch)

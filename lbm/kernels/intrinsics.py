@@ -6,8 +6,7 @@
   pass (:mod:`lbm.inplace_walls`);
 * :func:`typed`: a constant in the floating type of an array or scalar, so that the same cell
   code computes in float32 for fp32 storage and in float64 for fp64 (a Python float literal
-  would promote every float32 expression to float64);
-* :func:`float_bits`, :func:`bits_float`: the bits of a float64 as an int64 and back.
+  would promote every float32 expression to float64).
 """
 
 import platform
@@ -110,27 +109,3 @@ def _typed(value, like):
     if kind == types.float64:
         return lambda value, like: np.float64(value)
     return None
-
-
-@intrinsic
-def float_bits(typingctx, x):
-    """The bits of the float64 ``x`` as an int64."""
-    if x != types.float64:
-        return None
-
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], ir.IntType(64))
-
-    return types.int64(x), codegen
-
-
-@intrinsic
-def bits_float(typingctx, k):
-    """The float64 whose bits are the int64 ``k``."""
-    if k != types.int64:
-        return None
-
-    def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], ir.DoubleType())
-
-    return types.float64(k), codegen

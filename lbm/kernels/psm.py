@@ -19,7 +19,7 @@ from lbm.kernels.rows import (
     block_scratch,
     box_range,
     collide_block,
-    fold_stats,
+    count_unstable,
     force_block,
     inverse_period,
     row_buffer,
@@ -32,7 +32,8 @@ from lbm.lattice import Q
 
 
 @njit(parallel=True, cache=True, **OPT)
-def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, box, acc, stats):
+def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, box, acc, u2_limit,
+             stats):
     """One PSM time step ``g = collide(stream(f))``, periodic on every axis.
 
     Parameters
@@ -59,7 +60,7 @@ def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, box, a
         in order, so the result does not depend on thread scheduling (bit-reproducible
         restarts, for any thread count); ``nchunk`` of at least the thread count
         balances the load.
-    stats : (nz, 3) float64, out
+    u2_limit, stats
         As in :func:`lbm.kernels.bgk.bgk_step`.
     """
     nz, ny, nx = f.shape[1], f.shape[2], f.shape[3]
@@ -84,10 +85,7 @@ def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, box, a
         pnext = np.full(Q, -1, np.int64)
         scratch = block_scratch()
         for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
-            st = stats[z]
-            st[0] = np.inf
-            st[1] = 0.0
-            st[2] = 0.0
+            stats[z] = 0.0
             for y in range(ny):
                 row_offsets(z, y, nz, ny, nx, wrap, base)
                 for xb in range(0, nx, S):
@@ -102,7 +100,8 @@ def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, box, a
                                     iperiod, acc, c, scratch, m1, m)
                     else:
                         collide_block(ff, wrap, offs, xb, n, nx, ob, omega, omega_m, False)
-                    fold_stats(ob, R_RHO * S + lo, R_U2 * S + lo, hi - lo, st)
+                    stats[z] += count_unstable(ob, R_RHO * S + lo, R_U2 * S + lo, hi - lo,
+                                               u2_limit)
                     store_block(ob, gg, base, xb, n, stream, off, pend, pnext)
         if stream:
             flush_rows(gg, off, pend, pnext)

@@ -15,8 +15,8 @@ A *row* is one line of cells ``(z, y, x0:x1)``. Two sets of building blocks live
   (6, n) ``drho, ux, uy, uz, rho, u.u`` (Eqs. 11-12), ``sol`` (9, n) PSM weights and solid
   velocities (:func:`solid_row`), ``out`` (Q, n) the collided populations.
 
-Both fold the statistics of the instability check (:func:`fold_stats`) from the
-pre-collision moments of the cells they are responsible for.
+Both count the cells that fail the instability check (:func:`unstable`,
+:func:`count_unstable`) from the pre-collision moments of the cells they are responsible for.
 
 Both compute the same collisions; tests/lbm/test_collision.py checks the fast path against a
 numpy transcription of the equations.
@@ -34,7 +34,7 @@ from numba import njit, types, uint64
 from numba.extending import overload
 
 from lbm.kernels import FASTMATH, OPT, ROW
-from lbm.kernels.intrinsics import LINE_BYTES, bits_float, float_bits, stream_line, typed
+from lbm.kernels.intrinsics import LINE_BYTES, stream_line, typed
 from lbm.kernels.stores import empty_on_line
 from lbm.lattice import OPP, W_FP32, E, Q, W
 
@@ -554,40 +554,32 @@ def store_block(ob, gg, base, xb, n, stream, off, pend, pnext):
 
 
 @njit(inline="always", **OPT)
-def _order_key(bits):
-    """Map the bits of a float64 to an int64 with the same order (negative values reversed);
-    the map is its own inverse."""
-    return bits ^ ((bits >> 63) & 0x7FFFFFFFFFFFFFFF)
+def unstable(rho, u2, u2_limit):
+    """1 (in the type of ``rho``) if a cell's pre-collision moments fail the instability
+    check, else 0: a density that is not positive, ``u.u`` above ``u2_limit`` (``(Ma c_s)^2``,
+    lattice units), or either NaN (every comparison with NaN is false). Summed over the cells
+    in the loops of the bulk kernels, in the storage type (exact below 2^24 cells per sum):
+    unlike a min/max fold from stored moments, this sum stays in registers and vectorises
+    (:mod:`lbm.kernels.inplace`)."""
+    zero = typed(0.0, rho)
+    return zero if (rho > zero) & (u2 <= u2_limit) else typed(1.0, rho)
 
 
 @njit(**ROW)
-def fold_stats(a, rho_at, u2_at, n, st):
-    """Fold ``min rho``, ``max u.u`` and the NaN-propagating ``sum (rho - 1 + u.u)`` of ``n``
-    cells, ``rho = a[rho_at + k]`` and ``u.u = a[u2_at + k]`` (``0 <= k < n``; none if
-    ``n <= 0``), into ``st`` (3,) float64, the statistics of one z plane
-    (:func:`lbm.diagnostics.check_stats`).
+def count_unstable(a, rho_at, u2_at, n, u2_limit):
+    """The number of cells ``0 <= k < n`` (none if ``n <= 0``) with ``rho = a[rho_at + k]``,
+    ``u.u = a[u2_at + k]`` that are :func:`unstable`, as a float64.
 
-    ``a`` is flat: the row buffer of the bulk kernels (``rho_at = R_RHO * S + lo``, ``u2_at =
+    ``a`` is flat: the row buffer of the pull kernels (``rho_at = R_RHO * S + lo``, ``u2_at =
     R_U2 * S + lo``) or the moments of the perimeter cells
-    (:func:`lbm.walls.collide_gathered_row`). The min/max are integer reductions on
-    order-preserving keys of the float64 bits (float min/max reductions do not vectorise
-    without ``nnan``); a NaN or inf anywhere makes the sum non-finite, which is what the
-    instability check tests first.
+    (:func:`lbm.walls.collide_gathered_row`). What the instability check reads
+    (:func:`lbm.diagnostics.check_stats`).
     """
-    kmin = _order_key(float_bits(st[0]))
-    kmax = _order_key(float_bits(st[1]))
-    s = 0.0
+    limit = typed(u2_limit, a)
+    count = typed(0.0, a)
     for k in range(n):
-        r = np.float64(a[uint64(rho_at + k)])
-        u2 = np.float64(a[uint64(u2_at + k)])
-        kr = _order_key(float_bits(r))
-        ku = _order_key(float_bits(u2))
-        kmin = kr if kr < kmin else kmin
-        kmax = ku if ku > kmax else kmax
-        s += (r - 1.0) + u2
-    st[0] = bits_float(_order_key(kmin))
-    st[1] = bits_float(_order_key(kmax))
-    st[2] += s
+        count += unstable(a[uint64(rho_at + k)], a[uint64(u2_at + k)], limit)
+    return np.float64(count)
 
 
 @njit(inline="always", **OPT)

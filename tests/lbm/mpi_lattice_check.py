@@ -10,10 +10,11 @@ with all three velocity components non-zero):
 
 * ``fluid``: BGK fp64, no particles. Bound: bit-identical populations.
 
-Every case also compares the statistics of the instability check at the last step (per z
-plane, the min density and max ``u.u`` over the ranks, :func:`global_stats`): bit for bit
-where the populations are (each rank folds its owned cells only, never a ghost cell), else
-within the populations' bound relative to the largest population.
+Every case also compares the instability check's count of unstable cells in one more step
+whose Mach limit is the median speed of the fluid (per z plane, summed over the ranks,
+:func:`unstable_counts`): the same count (each rank counts its owned cells only, never a
+ghost cell; where the populations differ by round-off a cell within it of the limit could
+go either way: at most 2 cells).
 
 Mass: relative difference < 1e-13; momentum: difference < 1e-11 of ``sum |rho u|`` (the
 global sums are taken in a different order: naive summation error ~ N eps).
@@ -32,12 +33,15 @@ global sums are taken in a different order: naive summation error ~ N eps).
 """
 
 import argparse
+import contextlib
 import json
 import sys
 
 import numpy as np
 from mpi4py import MPI
 
+from lbm.diagnostics import LatticeInstability
+from lbm.lattice import CS2
 from lbm.parallel import ParallelFluid
 from lbm.solver import FluidSolver
 from lbm.units import UnitConverter
@@ -115,13 +119,28 @@ def split_row_report(par, ser, diff):
             "differing_cells_solid": int(solid[tuple(bad.T)].sum()) if len(bad) else 0}
 
 
-def global_stats(comm, stats):
-    """(nz, 2): per z plane the min density and max ``u.u`` of the ranks' statistics
-    (collective)."""
-    rmin, u2max = np.empty(len(stats)), np.empty(len(stats))
-    comm.Allreduce(np.ascontiguousarray(stats[:, 0]), rmin, op=MPI.MIN)
-    comm.Allreduce(np.ascontiguousarray(stats[:, 1]), u2max, op=MPI.MAX)
-    return np.stack([rmin, u2max], axis=1)
+def unstable_counts(comm, par, ser):
+    """One more step of the decomposed lattice ``par`` and of the serial ``ser`` (rank 0,
+    else None) with the Mach limit at the median speed of ``ser``'s fluid cells, so that
+    about half of them fail the instability check. Returns (collective) the per-plane counts
+    of unstable cells summed over the ranks, and on rank 0 the serial ones (else None).
+    ``par``'s ``check_every`` must not divide its next step number (it would raise)."""
+    mach = None
+    if ser is not None:
+        u = ser.units.velocity_to_lu(ser.velocity_si())
+        speed = np.sqrt((u**2).sum(axis=-1))[ser.fluid_cells()]
+        mach = float(np.median(speed)) / np.sqrt(CS2)
+    mach = comm.bcast(mach, root=0)
+    par.mach_limit = mach
+    par.step(1)
+    counts = np.empty_like(par._stats)
+    comm.Allreduce(par._stats, counts, op=MPI.SUM)
+    if ser is None:
+        return counts, None
+    ser.mach_limit = mach
+    with contextlib.suppress(LatticeInstability):
+        ser.step(1)
+    return counts, ser._stats.copy()
 
 
 def momentum_l1(ser):
@@ -157,7 +176,6 @@ def run_case(comm, name, shape, steps, dims, precision, collision, spheres, gene
     mass = par.fluid_mass_lu()
     mom = par.fluid_momentum_lu()
     f_par = par.gather_populations()
-    stats = global_stats(comm, par._stats)
     fp = par.particle_forces_lu() if spheres else None       # collective calls
     fp_si = par.particle_forces_si() if spheres else None
     out = None
@@ -171,8 +189,6 @@ def run_case(comm, name, shape, steps, dims, precision, collision, spheres, gene
                "populations_bitwise_equal": bool(np.array_equal(f_par, f_ser)),
                "populations_max_abs_diff": float(diff.max()),
                "populations_max_abs": float(np.abs(f_ser).max()),
-               "stats_rel_diff": float(np.abs(stats - ser._stats[:, :2]).max()
-                                       / np.abs(ser._stats[:, :2]).max()),
                "mass_rel_diff": abs(mass - ser.fluid_mass_lu()) / ser.fluid_mass_lu(),
                "momentum_abs_diff": float(np.abs(mom - ser.fluid_momentum_lu()).max()),
                "momentum_l1_lu": momentum_l1(ser),
@@ -188,6 +204,10 @@ def run_case(comm, name, shape, steps, dims, precision, collision, spheres, gene
             # the SI accessor (collective; rank 0's result) against the serial one
             si = ser.particle_forces_si()
             out["si_force_rel_diff"] = float(np.abs(fp_si - si).max() / np.abs(si).max())
+    counts, counts_ser = unstable_counts(comm, par, ser)      # one more step of each
+    if rank == 0:
+        out["unstable_cells"] = float(counts_ser.sum())
+        out["unstable_count_diff"] = float(np.abs(counts - counts_ser).sum())
         bound = {"fluid": 0.0, "psm": 0.0, "psm_generic": 1e-12}[name]
         mass_bound, momentum_rel, force_rel = 1e-13, 1e-11, 1e-13 if not generic else 1e-11
         if spheres and par.dims[0] > 1:
@@ -199,9 +219,10 @@ def run_case(comm, name, shape, steps, dims, precision, collision, spheres, gene
                 rel = 16 * float(np.finfo(np.float32).eps)
                 bound = rel * out["populations_max_abs"]
                 mass_bound, momentum_rel, force_rel = 2e-10, rel, 4 * rel
-        # the statistics (min density, max u.u) to the populations' relative bound
+        # the counts of unstable cells: equal where the populations are, else to 2 cells
         ok = (out["populations_max_abs_diff"] <= bound
-              and out["stats_rel_diff"] <= bound / out["populations_max_abs"]
+              and out["unstable_count_diff"] <= (0.0 if bound == 0.0 else 2.0)
+              and out["unstable_cells"] > 0.0
               and out["mass_rel_diff"] < mass_bound
               and out["momentum_abs_diff"] <= momentum_rel * out["momentum_l1_lu"])
         if spheres:

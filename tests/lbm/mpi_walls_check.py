@@ -14,9 +14,11 @@ runs :class:`lbm.solver.FluidSolver` alongside and compares:
 * fluid mass between the platens (strip books summed over ranks) and mean pore pressure:
   relative 1e-13; platen forces and particle forces/torques: 1e-12 of the largest
   (summation order only);
-* the statistics of the instability check at the last step (per z plane, min density and
-  max ``u.u`` over the ranks): those of the serial solver, bit for bit along y (each rank
-  folds its owned fluid cells, no ghost cell; 1e-13 relative with x cut);
+* the instability check's count of unstable cells in one more step with the Mach limit at
+  the fluid's median speed (per z plane, summed over the ranks,
+  :func:`mpi_lattice_check.unstable_counts`): the serial solver's (each rank counts its
+  owned fluid cells, no ghost cell; to 2 cells with x cut, where the populations differ by
+  round-off);
 * restart: the parallel state at step 100 (:meth:`ParallelFluid.state`, a global
   checkpoint), loaded into a new decomposed lattice, continues to the same step-200
   populations bit for bit; the serial state loaded into a decomposed lattice, and the
@@ -40,7 +42,7 @@ import sys
 
 import numpy as np
 from mpi4py import MPI
-from mpi_lattice_check import global_stats
+from mpi_lattice_check import unstable_counts
 
 from lbm.parallel import ParallelFluid
 from lbm.solver import FluidSolver, PlatenState
@@ -131,7 +133,6 @@ def run_case(comm, dims, steps, scheme, precision, remap):
     mass, pressure, pforce, ppore, fforce = readings(par)
     f_par = par.gather_populations()
     rect = par._rect.copy()
-    stats = global_stats(comm, par._stats)
 
     # restart from the decomposed checkpoint on a fresh decomposed lattice
     again = ParallelFluid(SHAPE, UNITS, comm=comm, dims=dims, walls=True, check_every=20,
@@ -142,6 +143,7 @@ def run_case(comm, dims, steps, scheme, precision, remap):
     mass_again = again.fluid_mass_lu()
 
     ser_state = None
+    ser = None
     out = None
     if rank == 0:
         ser = FluidSolver(SHAPE, UNITS, walls=True, **options)
@@ -153,7 +155,6 @@ def run_case(comm, dims, steps, scheme, precision, remap):
         s_mass, s_pressure, s_pforce, s_ppore = ser.fluid_mass_lu(), ser.mean_pressure_si(), \
             ser.platen_forces_si(), ser.platen_pore_pressures_si()
         s_fforce = ser._particle_force
-        s_stats = ser._stats[:, :2]
         f_ser = ser.state()["f"]
         # the decomposed checkpoint continued serially
         ser_again = FluidSolver(SHAPE, UNITS, walls=True, **options)
@@ -174,8 +175,6 @@ def run_case(comm, dims, steps, scheme, precision, remap):
                "populations_bitwise_equal": bool(np.array_equal(f_par, f_ser)),
                "populations_max_abs_diff": float(diff.max()),
                "populations_max_abs": float(scale),
-               "stats_bitwise_equal": bool(np.array_equal(stats, s_stats)),
-               "stats_rel_diff": rel(stats, s_stats),
                "mass_rel_diff": abs(mass - s_mass) / s_mass,
                "pressure_rel_diff": abs(pressure - s_pressure) / abs(s_pressure),
                "platen_force_rel_diff": rel(pforce, s_pforce),
@@ -193,7 +192,10 @@ def run_case(comm, dims, steps, scheme, precision, remap):
     from_serial.load_state(comm.bcast(ser_state, root=0))
     advance(from_serial, steps // 2, steps)
     f_from_serial = from_serial.gather_populations()
+    counts, counts_ser = unstable_counts(comm, par, ser)      # one more step of each
     if rank == 0:
+        out["unstable_cells"] = float(counts_ser.sum())
+        out["unstable_count_diff"] = float(np.abs(counts - counts_ser).sum())
         x_cut = par.dims[0] > 1
         bound = 1e-13 * out["populations_max_abs"] if x_cut else 0.0
         out["serial_restart_max_abs_diff"] = float(np.abs(f_from_serial - f_ser).max())
@@ -205,7 +207,8 @@ def run_case(comm, dims, steps, scheme, precision, remap):
                          and out["restart_bitwise_equal"]
                          and out["rect_final"] == out["rect_serial"]
                          and out["rect_final"] != out["rect_start"]
-                         and out["stats_rel_diff"] <= (1e-13 if x_cut else 0.0)
+                         and out["unstable_cells"] > 0.0
+                         and out["unstable_count_diff"] <= (2.0 if x_cut else 0.0)
                          and out["mass_rel_diff"] < 1e-13
                          and out["restart_mass_rel_diff"] < 1e-13
                          and out["pressure_rel_diff"] < 1e-13

@@ -3,10 +3,14 @@
 import numpy as np
 import pytest
 
+from lbm.diagnostics import speed_limit_u2
 from lbm.fields import moments, set_equilibrium
 from lbm.kernels.bgk import bgk_step
 from lbm.kernels.psm import psm_step
 from lbm.lattice import E, Q, W
+
+#: the instability check's speed limit of the calls below (Mach 0.3; none of them reaches it)
+U2_LIMIT = speed_limit_u2(0.3)
 
 
 def _whole(f):
@@ -26,9 +30,9 @@ def test_collision_conserves_mass_and_momentum(omega_m):
     # streaming only moves populations, so the totals agree to round-off (1e-13 of ~100).
     f = _random_state()
     g = np.zeros_like(f)
-    stats = np.zeros((f.shape[1], 3))
+    stats = np.zeros(f.shape[1])
     omega = 1.0 / 0.8
-    bgk_step(f, g, omega, omega if omega_m is None else omega_m, _whole(f), stats)
+    bgk_step(f, g, omega, omega if omega_m is None else omega_m, _whole(f), U2_LIMIT, stats)
     for arr in (f, g):
         assert np.isfinite(arr).all()
     assert abs(g.sum() - f.sum()) < 1e-13
@@ -39,7 +43,7 @@ def test_collision_conserves_mass_and_momentum(omega_m):
 def test_equilibrium_at_rest_is_a_fixed_point():
     f = np.zeros((Q, 3, 4, 5))              # shifted populations: zero = rest at rho 1
     g = np.ones_like(f)
-    bgk_step(f, g, 1.0 / 0.7, 1.0 / 0.7, _whole(f), np.zeros((3, 3)))
+    bgk_step(f, g, 1.0 / 0.7, 1.0 / 0.7, _whole(f), U2_LIMIT, np.zeros(3))
     assert np.abs(g).max() == 0.0
 
 
@@ -49,7 +53,7 @@ def test_uniform_flow_is_a_fixed_point_of_collide_and_stream():
     u = np.broadcast_to(np.array([0.03, -0.02, 0.01]), shape + (3,)).copy()
     set_equilibrium(f, np.full(shape, 1.02), u)
     g = np.zeros_like(f)
-    bgk_step(f, g, 1.0 / 0.9, 1.0 / 0.9, _whole(f), np.zeros((3, 3)))
+    bgk_step(f, g, 1.0 / 0.9, 1.0 / 0.9, _whole(f), U2_LIMIT, np.zeros(3))
     np.testing.assert_allclose(g, f, atol=1e-16)
 
 
@@ -57,7 +61,7 @@ def test_streaming_moves_each_population_along_its_velocity_periodically():
     # omega = 0: no collision, so one step is a pure periodic shift by e_i
     f = _random_state(seed=3)
     g = np.zeros_like(f)
-    bgk_step(f, g, 0.0, 0.0, _whole(f), np.zeros((f.shape[1], 3)))
+    bgk_step(f, g, 0.0, 0.0, _whole(f), U2_LIMIT, np.zeros(f.shape[1]))
     for q in range(Q):
         ex, ey, ez = E[q]
         np.testing.assert_array_equal(g[q], np.roll(f[q], shift=(ez, ey, ex), axis=(0, 1, 2)))
@@ -69,8 +73,8 @@ def test_fp32_storage_of_shifted_populations_matches_fp64():
     f32 = f64.astype(np.float32)
     g64, g32 = np.zeros_like(f64), np.zeros_like(f32)
     for _ in range(5):
-        bgk_step(f64, g64, 1.2, 1.2, _whole(f64), np.zeros((6, 3)))
-        bgk_step(f32, g32, 1.2, 1.2, _whole(f32), np.zeros((6, 3)))
+        bgk_step(f64, g64, 1.2, 1.2, _whole(f64), U2_LIMIT, np.zeros(6))
+        bgk_step(f32, g32, 1.2, 1.2, _whole(f32), U2_LIMIT, np.zeros(6))
         f64, g64, f32, g32 = g64, f64, g32, f32
     r64, u64 = moments(f64, np.zeros(3))
     r32, u32 = moments(f32, np.zeros(3))
@@ -85,9 +89,9 @@ def test_psm_without_solids_equals_bgk():
     eps = np.zeros((2, nz, ny, nx), np.float32)
     ids = np.full((2, nz, ny, nx), -1, np.int32)
     empty = np.zeros((1, 3))
-    bgk_step(f, g1, 1.25, 1.25, _whole(f), np.zeros((nz, 3)))
+    bgk_step(f, g1, 1.25, 1.25, _whole(f), U2_LIMIT, np.zeros(nz))
     psm_step(f, g2, 0.8, 1.25, eps, ids, empty, empty, empty, np.zeros(3),
-             np.array([0, nx, 0, ny]), np.zeros((2, 1, 6)), np.zeros((nz, 3)))
+             np.array([0, nx, 0, ny]), np.zeros((2, 1, 6)), U2_LIMIT, np.zeros(nz))
     np.testing.assert_array_equal(g1, g2)
 
 
@@ -107,7 +111,7 @@ def test_psm_collision_conserves_mass_and_gives_momentum_to_the_solid():
     acc = np.zeros((2, 2, 6))
     g = np.zeros_like(f)
     psm_step(f, g, 0.9, 1 / 0.9, eps, ids, centres, vels, omegas, np.array([nx, ny, nz], float),
-             np.array([0, nx, 0, ny]), acc, np.zeros((nz, 3)))
+             np.array([0, nx, 0, ny]), acc, U2_LIMIT, np.zeros(nz))
     assert abs(g.sum() - f.sum()) < 1e-13
     dj = np.einsum("qzyx,qa->a", g, E) - np.einsum("qzyx,qa->a", f, E)
     np.testing.assert_allclose(dj, -acc.sum(axis=(0, 1))[:3], atol=1e-14)
@@ -202,7 +206,7 @@ def test_bgk_step_equals_the_reference_equations(size, dtype):
     else:
         f = _big_state(dtype, seed=21, nx=117 if size == "streamed" else 1100)
     g = np.zeros_like(f)
-    bgk_step(f, g, 1.0 / 0.7, 1.0 / 0.7, _whole(f), np.zeros((f.shape[1], 3)))
+    bgk_step(f, g, 1.0 / 0.7, 1.0 / 0.7, _whole(f), U2_LIMIT, np.zeros(f.shape[1]))
     ref = _bgk_reference(f, 1.0 / 0.7)
     err = np.abs(g - ref).max() / np.abs(ref).max()
     assert err < (1e-13 if dtype == np.float64 else 1e-6)
@@ -243,7 +247,7 @@ def test_psm_step_equals_the_reference_equations(size, dtype):
     acc = np.zeros((3, 3, 6))
     g = np.zeros_like(f)
     psm_step(f, g, 0.8, 1.0 / 0.8, eps, ids, centres, vels, omegas, period,
-             np.array([0, nx, 0, ny]), acc, np.zeros((nz, 3)))
+             np.array([0, nx, 0, ny]), acc, U2_LIMIT, np.zeros(nz))
     ref, ref_acc = _psm_reference(f, 0.8, eps, ids, centres, vels, omegas, period)
     err = np.abs(g - ref).max() / np.abs(ref).max()
     assert err < (1e-13 if dtype == np.float64 else 1e-6)
@@ -253,31 +257,38 @@ def test_psm_step_equals_the_reference_equations(size, dtype):
 
 
 @pytest.mark.parametrize("collision", ["bgk", "psm"])
-def test_statistics_are_the_pre_collision_moments_of_the_box_cells_only(collision):
-    # Per z plane the kernel folds min rho, max u.u and sum (rho - 1 + u.u) of the moments of
-    # the pulled populations (Eqs. 11-12) of the cells of its box, and of no other: NaN in
-    # the populations that only cells outside the box pull (as the cells inside a platen,
-    # or a block's ghost layers) leaves them finite. fp64 reassociation only: bound 1e-13.
+def test_unstable_cells_are_counted_from_the_pre_collision_moments_of_the_box_cells_only(
+        collision):
+    # Per z plane the kernel counts the cells of its box whose moments of the pulled
+    # populations (Eqs. 11-12) have rho <= 0, u.u above the limit, or a NaN, and no other
+    # cell: NaN in the populations that only cells outside the box pull (as the cells inside
+    # a platen, or a block's ghost layers) is not counted. The limit sits in the middle of
+    # the widest gap between the box cells' u.u near their median, so that rounding (fp64
+    # reassociation, 1e-16) cannot move a cell across it: the counts must be exact.
     f = _random_state(shape=(4, 12, 117), seed=31)
     nz, ny, nx = f.shape[1:]
     box = np.array([3, 100, 2, 9])
     f[:, :, 0, :] = np.nan         # pulled by the rows y = 11, 0, 1 only
     f[:, :, :, 116] = np.nan       # by the columns x = 115, 116, 0 only
-    stats = np.zeros((nz, 3))
-    g = np.zeros_like(f)
-    if collision == "bgk":
-        bgk_step(f, g, 1.0 / 0.7, 1.0 / 0.7, box, stats)
-    else:
-        eps, ids, centres, vels, omegas = _solid_slots((nz, ny, nx), seed=37)
-        psm_step(f, g, 0.8, 1.0 / 0.8, eps, ids, centres, vels, omegas,
-                 np.array([nx, ny, nz], float), box, np.zeros((3, 3, 6)), stats)
     _, rho, u = _moments(_pull(f))
     inside = (slice(None), slice(box[2], box[3]), slice(box[0], box[1]))
     rho, u2 = rho[inside], (u[inside] ** 2).sum(axis=-1)
+    ranked = np.sort(u2.ravel())
+    middle = slice(len(ranked) // 3, 2 * len(ranked) // 3)
+    k = middle.start + int(np.argmax(np.diff(ranked[middle])))
+    limit = 0.5 * (ranked[k] + ranked[k + 1])
+    stats = np.full(nz, -1.0)
+    g = np.zeros_like(f)
+    if collision == "bgk":
+        bgk_step(f, g, 1.0 / 0.7, 1.0 / 0.7, box, limit, stats)
+    else:
+        eps, ids, centres, vels, omegas = _solid_slots((nz, ny, nx), seed=37)
+        psm_step(f, g, 0.8, 1.0 / 0.8, eps, ids, centres, vels, omegas,
+                 np.array([nx, ny, nz], float), box, np.zeros((3, 3, 6)), limit, stats)
     assert np.isfinite(rho).all() and not np.isfinite(g).all()
-    np.testing.assert_allclose(stats[:, 0], rho.min(axis=(1, 2)), rtol=1e-13)
-    np.testing.assert_allclose(stats[:, 1], u2.max(axis=(1, 2)), rtol=1e-13)
-    np.testing.assert_allclose(stats[:, 2], (rho - 1.0 + u2).sum(axis=(1, 2)), atol=1e-13)
+    expected = ((rho <= 0.0) | (u2 > limit)).sum(axis=(1, 2))
+    assert 0 < expected.sum() < rho.size
+    np.testing.assert_array_equal(stats, expected)
 
 
 @pytest.mark.parametrize("collision", ["bgk", "psm"])

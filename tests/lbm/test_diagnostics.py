@@ -4,9 +4,8 @@ the fluid rectangle with the platens' perimeter cells, in both storage schemes."
 import numpy as np
 import pytest
 
-from lbm.diagnostics import LatticeInstability
+from lbm.diagnostics import LatticeInstability, speed_limit_u2
 from lbm.fields import moments, set_equilibrium
-from lbm.lattice import CS2
 from lbm.solver import FluidSolver, PlatenState
 from lbm.units import UnitConverter
 
@@ -80,29 +79,52 @@ def test_a_perimeter_cell_that_goes_unstable_is_caught_in_that_step_and_named(sc
         f[2, z, y, x] = np.nan if cause == "NaN" else 0.5
 
     _with_populations(s, corrupt)
-    message = (r"NaN/inf in the populations" if cause == "NaN"
-               else r"Mach number 0\.577 above the limit 0\.3")
+    message = (r"NaN/inf in the populations \(1 cell failed the check\)" if cause == "NaN"
+               else r"Mach number above the limit 0\.3 in 1 cell \(the fastest after the "
+                    r"step: 0\.577\)")
     with pytest.raises(LatticeInstability,
                        match=rf"^step 1: {message} at cell \(z, y, x\)=\(1, 4, 3\);"):
         s.step(1)
 
 
 @pytest.mark.parametrize("scheme", ["pull", "aa"])
-def test_statistics_are_those_of_every_fluid_cell(scheme):
-    """Without particles the collision keeps rho and u, so the statistics of a step (of the
-    pre-collision moments) equal min rho and max u.u per plane over the fluid rectangle of
-    the populations after it (bound 1e-13 relative: round-off). After one step only the cells
-    next to the moving platens move: the statistics see them too."""
+def test_the_check_counts_every_fluid_cell_over_the_limit(scheme):
+    """Without particles the collision keeps rho and u, so the unstable cells a step counts
+    (from the pre-collision moments) are, per plane, the fluid cells over the speed limit in
+    the populations after it. With a limit of Mach 1e-9 only the cells the moving platens
+    have set in motion count (the fluid at rest has u = 0 exactly): after one step the cells
+    next to the platens, perimeter cells, then more with each step (all 144 by the fourth).
+    Each step raises, and the counts are exact."""
     s = _solver(scheme, (0.02, -0.01, 0.0, 0.015))
-    for step in range(4):
-        s.step(1)
+    s.mach_limit = 1e-9
+    fluid = np.prod([len(range(*c.indices(n))) for c, n in
+                     zip(s.fluid_cells(), SHAPE[::-1], strict=True)])
+    moving = []
+    for _ in range(4):
+        with pytest.raises(LatticeInstability, match="Mach number above the limit 1e-09"):
+            s.step(1)
         rho, u = moments(s._populations(), np.zeros(3))
         cells = s.fluid_cells()
-        u2 = (u[cells] ** 2).sum(axis=-1)
-        np.testing.assert_allclose(s._stats[:, 0], rho[cells].min(axis=(1, 2)), rtol=1e-13)
-        np.testing.assert_allclose(s._stats[:, 1], u2.max(axis=(1, 2)), rtol=1e-13)
-        # every fluid cell once: the sum of (rho - 1 + u.u), to round-off of its terms
-        total = ((rho[cells] - 1.0) + u2).sum(axis=(1, 2))
-        np.testing.assert_allclose(s._stats[:, 2], total, rtol=0, atol=1e-13)
-        if step == 0:
-            assert np.sqrt(s._stats[:, 1].max() / CS2) > 0.01
+        over = (u[cells] ** 2).sum(axis=-1) > speed_limit_u2(s.mach_limit)
+        np.testing.assert_array_equal(s._stats, (over | (rho[cells] <= 0.0)).sum(axis=(1, 2)))
+        moving.append(s._stats.sum())
+    assert 0 < moving[0] < fluid and moving[0] < moving[-1]
+
+
+def test_both_schemes_count_the_same_cells_around_a_moving_sphere():
+    """The in-place kernel counts in its cell loops, the pull kernel from its row buffer
+    (``tests/lbm/test_collision.py`` checks that one against the equations). Around a moving
+    sphere (PSM cells), with a limit of Mach 1e-9, both count the same cells in each of four
+    steps: the disturbance spreads a cell per step, and the fluid it has not reached is at
+    rest exactly, so no cell lies within the schemes' round-off (1e-16) of the limit."""
+    counts = {}
+    for scheme in ("pull", "aa"):
+        s = _solver(scheme, sphere=True)
+        s.mach_limit = 1e-9
+        counts[scheme] = []
+        for _ in range(4):
+            with pytest.raises(LatticeInstability, match="Mach number above the limit"):
+                s.step(1)
+            counts[scheme].append(s._stats.copy())
+    np.testing.assert_array_equal(counts["pull"], counts["aa"])
+    assert 0 < counts["aa"][0].sum() < counts["aa"][-1].sum()
