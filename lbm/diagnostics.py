@@ -15,7 +15,7 @@ def speed_limit_u2(mach_limit):
     return float(mach_limit) ** 2 * CS2
 
 
-def check_stats(stats, step, mach_limit, populations, cells, origin=(0, 0, 0)):
+def check_stats(stats, step, mach_limit, populations, cells, origin=(0, 0, 0), total=None):
     """Raise :class:`LatticeInstability` if the kernels found unstable cells in a step.
 
     Parameters
@@ -40,13 +40,16 @@ def check_stats(stats, step, mach_limit, populations, cells, origin=(0, 0, 0)):
     origin : (3,) int
         Index ``(z, y, x)`` of ``populations()[:, 0, 0, 0]`` in the reported cell's
         coordinates (a block's offset in the global lattice).
+    total : float, optional
+        The number of unstable cells the message gives; default ``stats.sum()`` (on an MPI
+        rank, the count over all ranks).
 
     The cause is read from the populations after the step: NaN first, then a density that
     is not positive (the collision keeps each cell's density), else the speed. A cell over
     the speed limit before its collision may be under it after; the message then names the
     fastest cell after the step.
     """
-    unstable = float(stats.sum())
+    unstable = float(stats.sum()) if total is None else float(total)
     if unstable == 0.0:
         return
     f = populations()

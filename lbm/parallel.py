@@ -531,7 +531,7 @@ class ParallelFluid(PlatenMotion):
 
     def _bulk_box(self):
         """``x0, x1, y0, y1`` (local) of the cells the bulk kernel answers for (forces,
-        statistics, and all the in-place bulk kernel updates): the owned cells inside the
+        unstable cells, and all the in-place bulk kernel updates): the owned cells inside the
         fluid rectangle's interior (the perimeter is the wall pass's, as in
         :meth:`lbm.solver.FluidSolver._bulk_box`); never a ghost cell."""
         nx, ny, _ = self.shape
@@ -560,13 +560,15 @@ class ParallelFluid(PlatenMotion):
         return total
 
     def _check(self):
-        """Global instability check; every rank raises if any rank's statistics are bad (a
-        rank's statistics and the cell it names are its owned fluid cells', the cell in
-        global indices)."""
-        if self._sum_over_ranks(np.array([self._stats.sum()]))[0] == 0.0:
+        """Global instability check; every rank raises if any rank counted unstable cells.
+        A rank that counted some names the cause and one of its owned fluid cells (global
+        indices) and gives the count over all ranks; the others say another rank did."""
+        total = float(self._sum_over_ranks(np.array([self._stats.sum()]))[0])
+        if total == 0.0:
             return
-        check_stats(self._stats, self.step_count, self.mach_limit, self._populations,  # raises
-                    self.fluid_cells(), (0, self._shift[2], self._shift[0]))
+        if self._stats.sum() > 0.0:
+            check_stats(self._stats, self.step_count, self.mach_limit, self._populations,
+                        self.fluid_cells(), (0, self._shift[2], self._shift[0]), total)
         raise LatticeInstability(f"step {self.step_count}: the lattice became unstable on "
                                  f"another rank (rank {self.rank} is clean)")
 

@@ -8,8 +8,8 @@ ny, nz)`` cells, its lower corner at ``origin`` (m); cell ``(i, j, k)`` has its 
 One :meth:`FluidSolver.step`: bulk fused collide-stream (PSM where particles are, BGK
 elsewhere; Eqs. 11-24) -> platen bounce-back pass (:mod:`lbm.walls`) -> optional body
 force -> swap -> platens advance by ``velocity * dt`` (covering / uncovering cells) ->
-instability check (:func:`lbm.diagnostics.check_stats`, on the statistics the bulk kernel and
-the platen pass fold from the fluid cells, the fluid rectangle: never from the cells inside
+instability check (:func:`lbm.diagnostics.check_stats`, on the unstable cells the bulk kernel
+and the platen pass count among the fluid cells, the fluid rectangle: never the cells inside
 the platens). Forces on particles and platens are those of the last step.
 
 Two storage schemes compute the same steps (to rounding): two grids with the pull kernels
@@ -307,8 +307,8 @@ class FluidSolver(PlatenMotion):
 
     def _bulk_box(self):
         """``x0, x1, y0, y1``: the cells the bulk kernel answers for (the interior of the
-        fluid rectangle; its perimeter is the wall pass's): it sums their particle forces and
-        statistics, and in place updates only them."""
+        fluid rectangle; its perimeter is the wall pass's): it sums their particle forces,
+        counts their unstable cells, and in place updates only them."""
         nx, ny, _ = self.shape
         i0, i1, j0, j1 = self._rect
         if not self.walls:

@@ -368,8 +368,8 @@ def wall_step(f, g, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels, omeg
 
     Call after the bulk kernel of the same step (same ``f``, ``g``, ``acc``, ``stats``; forces
     of the perimeter cells are added to ``acc[chunk]`` with the chunks of
-    :func:`lbm.kernels.psm.psm_step`, their statistics to ``stats[z]``, which the bulk kernel
-    has set from the interior: the two together cover the fluid rectangle).
+    :func:`lbm.kernels.psm.psm_step`, their unstable cells to ``stats[z]``, which the bulk
+    kernel has set from the interior: the two together cover the fluid rectangle).
 
     Parameters
     ----------

@@ -7,7 +7,7 @@ force sums in float64.
 """
 
 #: LLVM fast-math flags for every kernel: everything except ``nnan``/``ninf`` so that NaN
-#: still propagates into the per-plane statistics used for instability detection.
+#: and inf still fail the comparisons of the instability check (:func:`lbm.kernels.rows.unstable`).
 FASTMATH = {"contract", "arcp", "reassoc", "nsz", "afn"}
 
 #: options of every jitted kernel function: the "python" error model would put a

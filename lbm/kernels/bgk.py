@@ -35,7 +35,7 @@ def bgk_step(f, g, omega, omega_m, box, u2_limit, stats):
         Odd-moment rate; ``omega`` for BGK, see :func:`lbm.kernels.rows.collide_psm_row`.
     box : (4,) int64
         ``x0, x1, y0, y1``: the cells this kernel answers for, ``x0 <= x < x1``, ``y0 <= y <
-        y1`` (all z), the only ones whose statistics it folds: the interior of the fluid
+        y1`` (all z), the only ones whose unstable cells it counts: the interior of the fluid
         rectangle with platens (the wall pass answers for its perimeter; the cells inside the
         platens are collided and streamed but decoupled), the owned cells of a block of
         :class:`lbm.parallel.ParallelFluid` (not its ghost layers), else the whole box.

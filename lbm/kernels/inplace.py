@@ -271,9 +271,9 @@ def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, cent
         collision and add Eqs. (23)-(24) to ``acc``; the others plain BGK.
     window : (4,) int64
         ``x0, x1, y0, y1``: only cells ``x0 <= x < x1``, ``y0 <= y < y1`` (all z) are
-        updated, and give forces and statistics: the whole lattice when it is periodic, the
+        updated, and give forces and unstable cells: the whole lattice when it is periodic, the
         interior of the fluid rectangle with platens (:mod:`lbm.inplace_walls` updates its
-        perimeter and adds its statistics), the owned part of it on a block of
+        perimeter and adds its unstable cells), the owned part of it on a block of
         :class:`lbm.parallel.ParallelFluid`.
     eps, ids, centres, vels, omegas, period, acc, u2_limit, stats
         As in :func:`lbm.kernels.psm.psm_step` (``acc`` is zeroed).

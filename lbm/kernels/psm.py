@@ -3,8 +3,8 @@
 Row blocks that contain no solid take the plain BGK path of :mod:`lbm.kernels.rows`; the
 others the two-solid PSM collision. Hydrodynamic forces and torques are accumulated in
 the same pass, per chunk of z planes, from the pre-collision moments (see
-:func:`lbm.kernels.rows.force_block`), and so are the statistics of the instability check,
-both over the cells of ``box`` only.
+:func:`lbm.kernels.rows.force_block`), and the unstable cells of the instability check are
+counted, both over the cells of ``box`` only.
 """
 
 import numpy as np
@@ -52,7 +52,7 @@ def psm_step(f, g, tau, omega_m, eps, ids, centres, vels, omegas, period, box, a
         Periodic box length per axis (0 = not periodic) for the minimum image.
     box : (4,) int64
         ``x0, x1, y0, y1``: the cells this kernel answers for, ``x0 <= x < x1``, ``y0 <= y <
-        y1`` (all z): forces and statistics come from them only (as in
+        y1`` (all z): forces and unstable cells come from them only (as in
         :func:`lbm.kernels.bgk.bgk_step`).
     acc : (nchunk, N, 6) float64, out
         Zeroed here; force (0:3) and torque (3:6) sums, lattice units, per chunk of z

@@ -42,7 +42,7 @@ PAIRS = np.array([q for q in range(1, Q) if q < OPP[q]], dtype=np.int64)
 EF = E.astype(np.float64)
 
 
-#: rows of the perimeter moments ``mom`` (:func:`moments_row`) that the statistics read
+#: rows of the perimeter moments ``mom`` (:func:`moments_row`) that the instability check reads
 M_RHO, M_U2 = 4, 5
 
 
@@ -556,13 +556,15 @@ def store_block(ob, gg, base, xb, n, stream, off, pend, pnext):
 @njit(inline="always", **OPT)
 def unstable(rho, u2, u2_limit):
     """1 (in the type of ``rho``) if a cell's pre-collision moments fail the instability
-    check, else 0: a density that is not positive, ``u.u`` above ``u2_limit`` (``(Ma c_s)^2``,
-    lattice units), or either NaN (every comparison with NaN is false). Summed over the cells
-    in the loops of the bulk kernels, in the storage type (exact below 2^24 cells per sum):
-    unlike a min/max fold from stored moments, this sum stays in registers and vectorises
+    check, else 0: a density that is not positive and finite, ``u.u`` above ``u2_limit``
+    (``(Ma c_s)^2``, lattice units), or either NaN (every comparison with NaN is false).
+    Summed over the cells in the loops of the bulk kernels, in the storage type (exact below
+    2^24 cells per sum): unlike a min/max fold from stored moments, this sum stays in
+    registers and vectorises
     (:mod:`lbm.kernels.inplace`)."""
     zero = typed(0.0, rho)
-    return zero if (rho > zero) & (u2 <= u2_limit) else typed(1.0, rho)
+    stable = (rho > zero) & (rho < typed(np.inf, rho)) & (u2 <= u2_limit)
+    return zero if stable else typed(1.0, rho)
 
 
 @njit(**ROW)

@@ -14,7 +14,8 @@ Every case also compares the instability check's count of unstable cells in one 
 whose Mach limit is the median speed of the fluid (per z plane, summed over the ranks,
 :func:`unstable_counts`): the same count (each rank counts its owned cells only, never a
 ghost cell; where the populations differ by round-off a cell within it of the limit could
-go either way: at most 2 cells).
+go either way: at most 2 cells), and that a further step with the check on raises on every
+rank, the message giving the count over all ranks (:func:`raise_on_every_rank`).
 
 Mass: relative difference < 1e-13; momentum: difference < 1e-11 of ``sum |rho u|`` (the
 global sums are taken in a different order: naive summation error ~ N eps).
@@ -124,7 +125,7 @@ def unstable_counts(comm, par, ser):
     else None) with the Mach limit at the median speed of ``ser``'s fluid cells, so that
     about half of them fail the instability check. Returns (collective) the per-plane counts
     of unstable cells summed over the ranks, and on rank 0 the serial ones (else None).
-    ``par``'s ``check_every`` must not divide its next step number (it would raise)."""
+    ``par`` checks nothing in that step (its ``check_every`` is set to 0 for it)."""
     mach = None
     if ser is not None:
         u = ser.units.velocity_to_lu(ser.velocity_si())
@@ -132,7 +133,9 @@ def unstable_counts(comm, par, ser):
         mach = float(np.median(speed)) / np.sqrt(CS2)
     mach = comm.bcast(mach, root=0)
     par.mach_limit = mach
+    check_every, par.check_every = par.check_every, 0
     par.step(1)
+    par.check_every = check_every
     counts = np.empty_like(par._stats)
     comm.Allreduce(par._stats, counts, op=MPI.SUM)
     if ser is None:
@@ -141,6 +144,22 @@ def unstable_counts(comm, par, ser):
     with contextlib.suppress(LatticeInstability):
         ser.step(1)
     return counts, ser._stats.copy()
+
+
+def raise_on_every_rank(comm, par):
+    """One more step of ``par`` with its check on, at the limit :func:`unstable_counts` set:
+    every rank must raise. Returns (collective) the ranks' messages (None for a rank that did
+    not raise) on rank 0, else None, and the step's count of unstable cells over the ranks,
+    which the message of a rank that counted some must give."""
+    par.check_every = 1
+    message = None
+    try:
+        par.step(1)
+    except LatticeInstability as err:
+        message = str(err)
+    counts = np.empty_like(par._stats)
+    comm.Allreduce(par._stats, counts, op=MPI.SUM)
+    return comm.gather(message, root=0), float(counts.sum())
 
 
 def momentum_l1(ser):
@@ -205,9 +224,14 @@ def run_case(comm, name, shape, steps, dims, precision, collision, spheres, gene
             si = ser.particle_forces_si()
             out["si_force_rel_diff"] = float(np.abs(fp_si - si).max() / np.abs(si).max())
     counts, counts_ser = unstable_counts(comm, par, ser)      # one more step of each
+    messages, total = raise_on_every_rank(comm, par)
     if rank == 0:
         out["unstable_cells"] = float(counts_ser.sum())
         out["unstable_count_diff"] = float(np.abs(counts - counts_ser).sum())
+        out["instability_messages"] = messages
+        out["every_rank_raised_with_the_total"] = bool(
+            all(m is not None for m in messages)
+            and any(f"in {total:.0f} cells" in m for m in messages))
         bound = {"fluid": 0.0, "psm": 0.0, "psm_generic": 1e-12}[name]
         mass_bound, momentum_rel, force_rel = 1e-13, 1e-11, 1e-13 if not generic else 1e-11
         if spheres and par.dims[0] > 1:
@@ -222,6 +246,7 @@ def run_case(comm, name, shape, steps, dims, precision, collision, spheres, gene
         # the counts of unstable cells: equal where the populations are, else to 2 cells
         ok = (out["populations_max_abs_diff"] <= bound
               and out["unstable_count_diff"] <= (0.0 if bound == 0.0 else 2.0)
+              and out["every_rank_raised_with_the_total"]
               and out["unstable_cells"] > 0.0
               and out["mass_rel_diff"] < mass_bound
               and out["momentum_abs_diff"] <= momentum_rel * out["momentum_l1_lu"])

@@ -256,16 +256,18 @@ def test_psm_step_equals_the_reference_equations(size, dtype):
     assert np.abs(got - ref_acc).max() < bound * np.abs(ref_acc).max()
 
 
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
 @pytest.mark.parametrize("collision", ["bgk", "psm"])
 def test_unstable_cells_are_counted_from_the_pre_collision_moments_of_the_box_cells_only(
-        collision):
+        collision, dtype):
     # Per z plane the kernel counts the cells of its box whose moments of the pulled
     # populations (Eqs. 11-12) have rho <= 0, u.u above the limit, or a NaN, and no other
     # cell: NaN in the populations that only cells outside the box pull (as the cells inside
     # a platen, or a block's ghost layers) is not counted. The limit sits in the middle of
     # the widest gap between the box cells' u.u near their median, so that rounding (fp64
-    # reassociation, 1e-16) cannot move a cell across it: the counts must be exact.
-    f = _random_state(shape=(4, 12, 117), seed=31)
+    # reassociation, 1e-16; fp32 arithmetic, 1e-7) cannot move a cell across it: the counts
+    # must be exact.
+    f = _random_state(shape=(4, 12, 117), seed=31, dtype=dtype)
     nz, ny, nx = f.shape[1:]
     box = np.array([3, 100, 2, 9])
     f[:, :, 0, :] = np.nan         # pulled by the rows y = 11, 0, 1 only

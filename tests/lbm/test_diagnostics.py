@@ -18,9 +18,9 @@ PLATENS_LU = np.array([2.4, 8.6, 1.4, 7.6])
 PERIMETER = (1, 4, 3)
 
 
-def _solver(scheme, speeds_lu=(0.0, 0.0, 0.0, 0.0), sphere=False):
+def _solver(scheme, speeds_lu=(0.0, 0.0, 0.0, 0.0), sphere=False, precision="fp64"):
     """Fluid at rest between four platens moving at ``speeds_lu``, optionally a sphere."""
-    s = FluidSolver(SHAPE, UNITS, walls=True, scheme=scheme)
+    s = FluidSolver(SHAPE, UNITS, walls=True, scheme=scheme, precision=precision)
     s.set_equilibrium(1.0, np.zeros(3))
     s.set_platens(PlatenState(position=(PLATENS_LU + 0.5) * DX,
                               velocity=UNITS.velocity_to_si(np.array(speeds_lu))))
@@ -41,8 +41,9 @@ def _with_populations(s, change):
 @pytest.mark.parametrize("scheme", ["pull", "aa"])
 def test_cells_inside_the_platens_neither_trip_the_check_nor_change_the_fluid(scheme, fill):
     """Every cell inside the platens holds NaN, or a dense fluid at Mach 0.69 (the pull kernel
-    keeps colliding them): three steps do not raise, and the fluid cells' populations and the
-    statistics are bit for bit those of a clean run (the cells are decoupled)."""
+    keeps colliding them): three steps do not raise, and the fluid cells' populations are bit
+    for bit those of a clean run (the cells are decoupled). A fourth step with a limit of
+    Mach 1e-9, which the moving fluid cells exceed, counts the same cells in both."""
     clean, dirty = (_solver(scheme, (0.01, -0.01, 0.005, 0.0), sphere=True) for _ in range(2))
     behind = np.ones(SHAPE[::-1], bool)
     behind[clean.fluid_cells()] = False
@@ -62,7 +63,12 @@ def test_cells_inside_the_platens_neither_trip_the_check_nor_change_the_fluid(sc
         dirty.step(1)
         fluid = (slice(None),) + clean.fluid_cells()
         np.testing.assert_array_equal(dirty._populations()[fluid], clean._populations()[fluid])
-        np.testing.assert_array_equal(dirty._stats, clean._stats)
+    for s in (clean, dirty):
+        s.mach_limit = 1e-9
+        with pytest.raises(LatticeInstability, match="Mach number above the limit 1e-09"):
+            s.step(1)
+    np.testing.assert_array_equal(dirty._stats, clean._stats)
+    assert clean._stats.sum() > 0
 
 
 @pytest.mark.parametrize("cause", ["NaN", "Mach"])
@@ -88,14 +94,33 @@ def test_a_perimeter_cell_that_goes_unstable_is_caught_in_that_step_and_named(sc
 
 
 @pytest.mark.parametrize("scheme", ["pull", "aa"])
-def test_the_check_counts_every_fluid_cell_over_the_limit(scheme):
+def test_an_infinite_density_is_caught_in_that_step(scheme):
+    """A cell's rest population is +inf: its density is +inf, its velocity finite (the rest
+    population carries no momentum), so only the density's finiteness can catch it; step 1
+    raises, naming that cell (the rest population does not stream, so no other cell has
+    seen it yet)."""
+    s = _solver(scheme)
+
+    def corrupt(f):
+        f[0, 1, 4, 5] = np.inf
+
+    _with_populations(s, corrupt)
+    with pytest.raises(LatticeInstability, match=r"^step 1: NaN/inf in the populations \(1 cell "
+                                                 r"failed the check\) at cell \(z, y, x\)="
+                                                 r"\(1, 4, 5\);"):
+        s.step(1)
+
+
+@pytest.mark.parametrize("precision", ["fp64", "fp32"])
+@pytest.mark.parametrize("scheme", ["pull", "aa"])
+def test_the_check_counts_every_fluid_cell_over_the_limit(scheme, precision):
     """Without particles the collision keeps rho and u, so the unstable cells a step counts
     (from the pre-collision moments) are, per plane, the fluid cells over the speed limit in
     the populations after it. With a limit of Mach 1e-9 only the cells the moving platens
     have set in motion count (the fluid at rest has u = 0 exactly): after one step the cells
     next to the platens, perimeter cells, then more with each step (all 144 by the fourth).
     Each step raises, and the counts are exact."""
-    s = _solver(scheme, (0.02, -0.01, 0.0, 0.015))
+    s = _solver(scheme, (0.02, -0.01, 0.0, 0.015), precision=precision)
     s.mach_limit = 1e-9
     fluid = np.prod([len(range(*c.indices(n))) for c, n in
                      zip(s.fluid_cells(), SHAPE[::-1], strict=True)])
@@ -111,7 +136,8 @@ def test_the_check_counts_every_fluid_cell_over_the_limit(scheme):
     assert 0 < moving[0] < fluid and moving[0] < moving[-1]
 
 
-def test_both_schemes_count_the_same_cells_around_a_moving_sphere():
+@pytest.mark.parametrize("precision", ["fp64", "fp32"])
+def test_both_schemes_count_the_same_cells_around_a_moving_sphere(precision):
     """The in-place kernel counts in its cell loops, the pull kernel from its row buffer
     (``tests/lbm/test_collision.py`` checks that one against the equations). Around a moving
     sphere (PSM cells), with a limit of Mach 1e-9, both count the same cells in each of four
@@ -119,7 +145,7 @@ def test_both_schemes_count_the_same_cells_around_a_moving_sphere():
     rest exactly, so no cell lies within the schemes' round-off (1e-16) of the limit."""
     counts = {}
     for scheme in ("pull", "aa"):
-        s = _solver(scheme, sphere=True)
+        s = _solver(scheme, sphere=True, precision=precision)
         s.mach_limit = 1e-9
         counts[scheme] = []
         for _ in range(4):

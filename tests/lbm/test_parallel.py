@@ -11,16 +11,18 @@ boundaries and a block corner). Bounds, checked by the script on rank 0 (see its
   1-ulp fast-math difference; measured ~3e-15 relative); fluid only: bit-identical;
 * particle forces and torques within 1e-13 (exact centres) / 1e-11 (generic centres) of the
   largest, global mass within 1e-13 relative, momentum within 1e-11 of sum |rho u|;
-* the statistics of the instability check (per plane min density and max u.u over the
-  ranks) equal the serial ones, bit for bit where the populations are: each rank folds its
-  owned cells only, never a ghost cell.
+* the instability check's count of unstable cells, per plane summed over the ranks, in one
+  more step whose Mach limit is the fluid's median speed, equals the serial one (to 2 cells
+  where the populations differ by round-off): each rank counts its owned cells only, never
+  a ghost cell.
 
 Moving platens: ``tests/lbm/mpi_walls_check.py`` (30 x 36 x 6, 200 steps, four platens moving
 and sliding across block faces, re-placed every 10 steps, five spheres; see its docstring):
 populations bit-identical along y (1e-13 of the largest with x cut), fluid mass (strip books
 summed over ranks) and pore pressure within 1e-13 relative, platen and particle forces within
-1e-12 of the largest, the instability statistics of the owned fluid cells as the serial ones
-(bit for bit along y); a decomposed checkpoint (and a serial one) continues bit-identically.
+1e-12 of the largest, the instability check's counts of the owned fluid cells summed over the
+ranks as the serial ones (equal along y); a decomposed checkpoint (and a serial one)
+continues bit-identically.
 In place the same holds in fp32 (the coupled runs' ``[fluid] precision``).
 
 Timing (warm numba cache, loaded 2-core machine): about 8 s for 2 ranks, 15-20 s for 4.
