@@ -198,9 +198,10 @@ def _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels, 
     second-slot cells).
 
     The unstable cells are counted in the cell loops, in registers
-    (:func:`lbm.kernels.rows.unstable`). Storing each cell's density and ``u.u`` to ``ob``
-    for a fold after the loop had made the BGK cells 1.2-1.4x slower in fp32 at 208^3 on
-    2 threads (``docs/lbm-performance.md``, 2026-12-22)."""
+    (:func:`lbm.kernels.rows.unstable`). With each cell's density and ``u.u`` stored to
+    ``ob`` for a fold after the loop, fp32 BGK ran slower in 9 of 10 pairs of processes at
+    208^3 on 2 threads (median 1.34x; fp64 alike either way;
+    ``docs/lbm-performance.md``, 2026-12-22)."""
     vol = nz * ny * nx
     for y in range(window[2], window[3]):
         row = _offsets(z, y, nz, ny, nx, odd)
