@@ -118,8 +118,7 @@ def run_biaxial(config: Config, mode: str) -> dict:
         if mode == "cv":
             run.platens.set_constant_area()
         strain_per_step = 2.0 * velocity * config.timestep / run.platens.height
-        controls_per_sample = round(b.sample_strain / strain_per_step / b.control_steps)
-        sample_steps = b.control_steps * max(1, controls_per_sample)
+        controls_per_sample = max(1, round(b.sample_strain / strain_per_step / b.control_steps))
         h5_path = out / f"biaxial_{mode}.h5"
         with ResultFile(h5_path, "biaxial", config, mode=mode) as h5:
             h5.set_attrs(platen_velocity=velocity, timestep=config.timestep,
@@ -129,7 +128,7 @@ def run_biaxial(config: Config, mode: str) -> dict:
             recorder = Recorder(run, h5, out / f"vtk_{mode}", b.axial_strain_final)
             first = recorder.sample()
             while recorder.strain()["axial"] < b.axial_strain_final:
-                for _ in range(sample_steps // b.control_steps):
+                for _ in range(controls_per_sample):
                     run.platens.advance(b.control_steps)
                 recorder.sample()
             recorder.close()

@@ -265,15 +265,15 @@ class BiaxialConfig:
             _fail(s, "sample_strain", self.sample_strain,
                   f"must not exceed axial_strain_final = {self.axial_strain_final} (the run "
                   "goes on a whole sample interval before it checks the strain)")
-        if self.platen_velocity is None and self.inertial_number is None:
-            object.__setattr__(self, "inertial_number", 1e-3)
-        if (self.platen_velocity is None) == (self.inertial_number is None):
+        if self.platen_velocity is not None and self.inertial_number is not None:
             _fail(
                 s,
                 "platen_velocity",
                 self.platen_velocity,
                 "give exactly one of platen_velocity and inertial_number",
             )
+        if self.platen_velocity is None and self.inertial_number is None:
+            object.__setattr__(self, "inertial_number", 1e-3)
         if self.control_steps < 1:
             _fail(s, "control_steps", self.control_steps, "must be a positive integer")
         if self.servo_gain > 1.0:

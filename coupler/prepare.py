@@ -182,14 +182,23 @@ def open_dem_run(
     lmp = Liggghts(log_path, comm=comm)
     with contextlib.ExitStack() as on_failure:   # a failed set-up leaves no LIGGGHTS behind
         on_failure.callback(lmp.close)
-        run = _set_up_dem_run(config, log_path, packing, material, lmp, data_file, restart,
-                              processors)
+        run = _set_up_dem_run(config, log_path, packing, material=material, lmp=lmp,
+                              data_file=data_file, restart=restart, processors=processors)
         on_failure.pop_all()
     return run
 
 
-def _set_up_dem_run(config, log_path, packing, material, lmp, data_file, restart,
-                    processors) -> DemRun:
+def _set_up_dem_run(
+    config: Config,
+    log_path: Path,
+    packing: sp.Packing,
+    *,
+    material: ContactMaterial,
+    lmp: Liggghts,
+    data_file: Path | None,
+    restart: Path | None,
+    processors: tuple[int, int, int] | None,
+) -> DemRun:
     """The body of :func:`open_dem_run` once LIGGGHTS is started."""
     s = config.specimen
     if processors is not None:

@@ -560,8 +560,7 @@ def unstable(rho, u2, u2_limit):
     (``(Ma c_s)^2``, lattice units), or either NaN (every comparison with NaN is false).
     Summed over the cells in the loops of the bulk kernels, in the storage type (exact below
     2^24 cells per sum): unlike a min/max fold from stored moments, this sum stays in
-    registers and vectorises
-    (:mod:`lbm.kernels.inplace`)."""
+    registers and vectorises (:mod:`lbm.kernels.inplace`)."""
     zero = typed(0.0, rho)
     stable = (rho > zero) & (rho < typed(np.inf, rho)) & (u2 <= u2_limit)
     return zero if stable else typed(1.0, rho)
