@@ -71,7 +71,6 @@ def bench_config(config_path: str, strain: float, workdir: str | Path = BENCH_DI
         run=dataclasses.replace(config.run, output_dir=str(out)),
         biaxial=dataclasses.replace(
             config.biaxial, axial_strain_final=strain,
-            sample_strain=min(config.biaxial.sample_strain, strain),
             snapshot_strains=[s for s in config.biaxial.snapshot_strains if s <= strain]),
     )
     return config, write_config(config, out / "bench.toml")

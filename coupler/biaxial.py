@@ -14,8 +14,10 @@ strains (HDF5 + VTK) and shows progress; the coupled (fluid) mode reuses it.
 
 from __future__ import annotations
 
+import math
 import sys
 import time
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +33,25 @@ from coupler.stress import inertial_number, platen_velocity_for, strains
 from coupler.vtk import write_particles_vtk
 
 MODES = ("cv", "drained")
+STRAIN_TOLERANCE = 1e-12
+"""Two axial strains closer than this are the same sample (and a target is reached)."""
+
+
+def sample_strains(sample_strain: float, final: float, snapshots: Iterable[float]) -> np.ndarray:
+    """The axial strains a shearing run samples at, ascending: 0 and every multiple of
+    ``sample_strain`` below ``final``, each snapshot strain, and ``final`` itself. So the
+    snapshots are taken at their strains and the run ends at ``final``, not up to a sample
+    interval beyond them."""
+    grid = sample_strain * np.arange(math.ceil(final / sample_strain))
+    grid = grid[grid < final - STRAIN_TOLERANCE]
+    merged = np.unique(np.concatenate([grid, np.asarray(list(snapshots), float), [final]]))
+    return merged[np.concatenate([[True], np.diff(merged) > STRAIN_TOLERANCE])]
+
+
+def next_sample_strain(schedule: np.ndarray, strain: float) -> float:
+    """The first strain of ``schedule`` beyond ``strain`` (its last when none is)."""
+    beyond = schedule[schedule > strain + STRAIN_TOLERANCE]
+    return float(beyond[0]) if beyond.size else float(schedule[-1])
 
 
 class Recorder:
@@ -79,7 +100,7 @@ class Recorder:
                    porosity=area_porosity(particles["radii"], platens.area),
                    **platens.record(), **(extra or {}))
         self.h5.append(row)
-        while self.pending and eps["axial"] >= self.pending[0] - 1e-12:
+        while self.pending and eps["axial"] >= self.pending[0] - STRAIN_TOLERANCE:
             self.pending.pop(0)
             self.h5.write_snapshot({**particles, "stress": sigma_p}, eps["axial"], platens.time)
             if self.vtk_dir is not None:     # None: an MPI rank that does not write
@@ -118,7 +139,6 @@ def run_biaxial(config: Config, mode: str) -> dict:
         if mode == "cv":
             run.platens.set_constant_area()
         strain_per_step = 2.0 * velocity * config.timestep / run.platens.height
-        controls_per_sample = max(1, round(b.sample_strain / strain_per_step / b.control_steps))
         h5_path = out / f"biaxial_{mode}.h5"
         with ResultFile(h5_path, "biaxial", config, mode=mode) as h5:
             h5.set_attrs(platen_velocity=velocity, timestep=config.timestep,
@@ -127,9 +147,14 @@ def run_biaxial(config: Config, mode: str) -> dict:
                              specimen_created=str(specimen_attrs["created"]))
             recorder = Recorder(run, h5, out / f"vtk_{mode}", b.axial_strain_final)
             first = recorder.sample()
-            while recorder.strain()["axial"] < b.axial_strain_final:
-                for _ in range(controls_per_sample):
-                    run.platens.advance(b.control_steps)
+            schedule = sample_strains(b.sample_strain, b.axial_strain_final, b.snapshot_strains)
+            for target in schedule[1:]:
+                if recorder.strain()["axial"] >= target - STRAIN_TOLERANCE:
+                    continue      # passed within the last step, with the target before it
+                while (strain := recorder.strain()["axial"]) < target - STRAIN_TOLERANCE:
+                    # the last control interval before a target is cut to reach it
+                    to_target = math.ceil((target - strain) / strain_per_step)
+                    run.platens.advance(min(b.control_steps, to_target))
                 recorder.sample()
             recorder.close()
             last = recorder.last

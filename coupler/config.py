@@ -240,7 +240,8 @@ class BiaxialConfig:
     snapshot_strains: tuple[float, ...] = (0.0, 0.02, 0.05, 0.10)
     """Axial strains at which particle snapshots are stored."""
     sample_strain: float = 1e-3
-    """Axial-strain interval between time-series samples."""
+    """Axial-strain interval between time-series samples (also sampled: each snapshot strain
+    and the final strain, which the runs stop at)."""
     control_steps: int = 50
     """DEM steps between platen-control updates."""
     servo_gain: float = 0.6
@@ -261,10 +262,6 @@ class BiaxialConfig:
         )
         if self.axial_strain_final >= 0.5:
             _fail(s, "axial_strain_final", self.axial_strain_final, "must be below 0.5")
-        if self.sample_strain > self.axial_strain_final:
-            _fail(s, "sample_strain", self.sample_strain,
-                  f"must not exceed axial_strain_final = {self.axial_strain_final} (the run "
-                  "goes on a whole sample interval before it checks the strain)")
         if self.platen_velocity is not None and self.inertial_number is not None:
             _fail(
                 s,

@@ -25,7 +25,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from coupler.biaxial import Recorder
+from coupler.biaxial import STRAIN_TOLERANCE, Recorder, next_sample_strain, sample_strains
 from coupler.bvalue import RESULT_FILE as BVALUE_FILE
 from coupler.bvalue import bvalue_results
 from coupler.checkpoint import checkpoint_dir
@@ -187,10 +187,11 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
             confining = ConfiningMonitor(sigma_c + run.initial_pore_pressure, sigma_c,
                                          **progress.get("confining", {}))
             next_sample = progress.get("next_sample", 0.0)
+            schedule = sample_strains(b.sample_strain, b.axial_strain_final, b.snapshot_strains)
             while True:
                 tick = time.perf_counter()
                 strain = recorder.strain()["axial"]
-                if strain >= next_sample - 1e-12 or strain >= b.axial_strain_final:
+                if strain >= next_sample - STRAIN_TOLERANCE:
                     pending = len(recorder.pending)
                     row = recorder.sample(fluid_columns(run))
                     check_overlaps(run, row)
@@ -199,12 +200,12 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
                     samples += 1
                     confining.close_interval()
                     first = first or {k: row[k] for k in ("pore_pressure", "p", "q")}
-                    next_sample = strain + b.sample_strain
+                    next_sample = next_sample_strain(schedule, strain)
                     rate = run.stepper.timer.steps_per_second()
                     recorder.bar.set_postfix_str(
                         ("" if rate is None else f"{rate:.0f} LBM steps/s ")
                         + f"u {row['pore_pressure']:.3g} Pa q {row['q']:.3g} Pa")
-                    if strain >= b.axial_strain_final:
+                    if strain >= b.axial_strain_final - STRAIN_TOLERANCE:
                         break
                 run.step()
                 confining.add(platens)

@@ -11,6 +11,7 @@ import h5py
 import numpy as np
 import pytest
 
+from coupler.biaxial import sample_strains
 from coupler.config import ConfigError, config_from_dict
 
 pytestmark = pytest.mark.slow
@@ -68,7 +69,6 @@ def test_undrained_biaxial_conserves_fluid_mass_and_raises_pore_pressure(prepare
     config = coupled_config(prepared[0])
     s = run_undrained_biaxial(config)
     assert abs(s["fluid_mass_change_rel"]) < 1e-9
-    assert s["axial_strain"] >= 0.002
     assert abs(s["pore_pressure_final"]) > 0.01 * config.specimen.confining_stress
     for key in ("mode", "particles", "porosity", "area_change_rel", "p_final", "q_final",
                 "stress_agreement_rel", "inertial_number", "wall_clock_s", "output", "beta",
@@ -86,6 +86,13 @@ def test_undrained_biaxial_conserves_fluid_mass_and_raises_pore_pressure(prepare
     with h5py.File(s["output"], "r") as h5:
         ts = h5["timeseries"]
         assert len(ts["pore_pressure"]) == len(ts["axial_strain"]) >= 4
+        # samples at 0, every sample_strain and the final strain, each taken at the first
+        # LBM step on or past its strain, which moves at most 2 V_N dt_LBM / h_0 per step
+        b = config.biaxial
+        step = 2.0 * h5.attrs["platen_velocity"] * h5.attrs["lbm_dt"] / ts["height"][0]
+        overshoot = ts["axial_strain"][...] - sample_strains(
+            b.sample_strain, b.axial_strain_final, b.snapshot_strains)
+        assert np.all((overshoot > -1e-12) & (overshoot < 1.001 * step)), overshoot / step
         # the side pair moves symmetrically (coupler.platens, "confining"): equal inward
         # speeds, so the specimen's centre stays put to round-off (1e-9 of a cell)
         np.testing.assert_array_equal(ts["speed_left"][...], ts["speed_right"][...])

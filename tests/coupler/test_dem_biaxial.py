@@ -7,15 +7,31 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from coupler.biaxial import next_sample_strain, sample_strains
 from coupler.output import read_result
 
 
 def test_cv_keeps_the_area_constant_within_1e_4(sheared_cv):
     _, summary = sheared_cv
-    assert summary["axial_strain"] >= 0.02
     assert summary["area_change_rel"] < 1e-4
     series = read_result(summary["output"]).timeseries
     assert np.max(np.abs(series["area_change_rel"])) < 1e-4
+
+
+def test_samples_snapshots_and_the_end_land_on_their_strains_within_one_step(sheared_cv):
+    # the last control interval before each target is cut short; the strain moves
+    # 2 V_N dt / h_0 per DEM step, so each sample sits 0 to 1 step past its target
+    config, summary = sheared_cv
+    result = read_result(summary["output"])
+    b = config.biaxial
+    step = (2.0 * result.attrs["platen_velocity"] * result.attrs["timestep"]
+            / result.timeseries["height"][0])
+    targets = sample_strains(b.sample_strain, b.axial_strain_final, b.snapshot_strains)
+    overshoot = result.timeseries["axial_strain"] - targets
+    assert np.all((overshoot > -1e-12) & (overshoot < 1.001 * step)), overshoot / step
+    overshoot = [s["axial_strain"] - t for s, t in zip(result.snapshots, b.snapshot_strains)]
+    assert np.all((np.array(overshoot) > -1e-12) & (np.array(overshoot) < 1.001 * step))
+    assert 0.0 <= summary["axial_strain"] - b.axial_strain_final < 1.001 * step
 
 
 def test_cv_shearing_builds_deviatoric_stress(sheared_cv):
@@ -97,3 +113,15 @@ def test_drained_side_platens_hold_the_confining_stress(prepared):
     assert np.mean(side[1:]) == pytest.approx(config.specimen.confining_stress, rel=0.1)
     assert summary["q_final"] > 0
     assert np.max(np.abs(series["volumetric_strain"])) > 1e-4
+
+
+def test_sample_strains_hold_the_grid_the_snapshots_and_the_end_once_each():
+    np.testing.assert_allclose(sample_strains(2e-3, 0.02, [0.0, 0.01]),
+                               np.arange(11) * 2e-3, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(sample_strains(1e-3, 0.0025, [0.0015]),
+                                  [0.0, 0.001, 0.0015, 0.002, 0.0025])
+    np.testing.assert_array_equal(sample_strains(0.3, 0.02, []), [0.0, 0.02])
+    schedule = sample_strains(1e-3, 0.0025, [])
+    assert next_sample_strain(schedule, 0.0) == 0.001
+    assert next_sample_strain(schedule, 0.001 - 1e-14) == 0.002    # within the tolerance
+    assert next_sample_strain(schedule, 0.0026) == 0.0025

@@ -31,7 +31,6 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
         ({"dem": {"timestep": 1e-6}}, "[dem] timestep"),
         ({"biaxial": {"platen_velocity": 1e-3, "inertial_number": 1e-3}},
          "exactly one of platen_velocity"),
-        ({"biaxial": {"sample_strain": 0.3}}, "[biaxial] sample_strain = 0.3: must not exceed"),
         ({"specimen": {"thickness_factor": float("nan")}},
          "[specimen] thickness_factor = nan: must be a finite number"),
         ({"material": {"friction": float("inf")}}, "[material] friction = inf: must be a finite"),
