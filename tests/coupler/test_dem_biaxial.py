@@ -29,8 +29,8 @@ def test_samples_snapshots_and_the_end_land_on_their_strains_within_one_step(she
     targets = sample_strains(b.sample_strain, b.axial_strain_final, b.snapshot_strains)
     overshoot = result.timeseries["axial_strain"] - targets
     assert np.all((overshoot > -1e-12) & (overshoot < 1.001 * step)), overshoot / step
-    overshoot = [s["axial_strain"] - t for s, t in zip(result.snapshots, b.snapshot_strains)]
-    assert np.all((np.array(overshoot) > -1e-12) & (np.array(overshoot) < 1.001 * step))
+    overshoot = np.array([s["axial_strain"] for s in result.snapshots]) - b.snapshot_strains
+    assert np.all((overshoot > -1e-12) & (overshoot < 1.001 * step)), overshoot / step
     assert 0.0 <= summary["axial_strain"] - b.axial_strain_final < 1.001 * step
 
 
