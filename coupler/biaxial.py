@@ -116,6 +116,27 @@ class Recorder:
         self.bar.close()
 
 
+def _shear(run: DemRun, recorder: Recorder, schedule: np.ndarray, control_steps: int,
+           strain_per_step: float) -> None:
+    """Run the DEM until the axial strain reaches each strain of ``schedule`` in turn, and
+    sample there. The platens are controlled every ``control_steps`` steps from the start,
+    whatever the schedule: where a strain falls inside a control interval, the interval is
+    run in two parts with the speeds kept, so where a run samples does not change what it
+    computes (:data:`coupler.output.CV_SECTIONS` leaves the sampling keys out)."""
+    interval = control_steps * run.config.timestep
+    left = 0                      # steps of the current control interval still to run
+    for target in schedule[1:]:
+        if recorder.strain()["axial"] >= target - STRAIN_TOLERANCE:
+            continue              # passed within the last step, with the strain before it
+        while (strain := recorder.strain()["axial"]) < target - STRAIN_TOLERANCE:
+            control = left == 0
+            left = control_steps if control else left
+            steps = min(left, math.ceil((target - strain) / strain_per_step))
+            run.platens.advance(steps, control=control, control_interval=interval)
+            left -= steps
+        recorder.sample()
+
+
 def run_biaxial(config: Config, mode: str) -> dict:
     """Shear the prepared specimen of ``config`` in ``mode`` (``cv`` or ``drained``) to
     ``[biaxial] axial_strain_final``; write ``biaxial_<mode>.h5``, VTK snapshots and figures
@@ -147,15 +168,9 @@ def run_biaxial(config: Config, mode: str) -> dict:
                              specimen_created=str(specimen_attrs["created"]))
             recorder = Recorder(run, h5, out / f"vtk_{mode}", b.axial_strain_final)
             first = recorder.sample()
-            schedule = sample_strains(b.sample_strain, b.axial_strain_final, b.snapshot_strains)
-            for target in schedule[1:]:
-                if recorder.strain()["axial"] >= target - STRAIN_TOLERANCE:
-                    continue      # passed within the last step, with the target before it
-                while (strain := recorder.strain()["axial"]) < target - STRAIN_TOLERANCE:
-                    # the last control interval before a target is cut to reach it
-                    to_target = math.ceil((target - strain) / strain_per_step)
-                    run.platens.advance(min(b.control_steps, to_target))
-                recorder.sample()
+            _shear(run, recorder, sample_strains(b.sample_strain, b.axial_strain_final,
+                                                 b.snapshot_strains),
+                   b.control_steps, strain_per_step)
             recorder.close()
             last = recorder.last
             h5.write_walls(NAMES, run.platens.walls)

@@ -6,6 +6,8 @@ static equilibrium, small enough that preparation takes well under a minute on o
 
 from __future__ import annotations
 
+import shutil
+
 import pytest
 
 from coupler.config import config_from_dict
@@ -23,6 +25,13 @@ def small_config(output_dir, **sections):
     for name, table in sections.items():
         data[name] = {**data.get(name, {}), **table}
     return config_from_dict(data)
+
+
+def copy_specimen(base, config):
+    """Copy the prepared specimen of config ``base`` into ``config``'s output directory."""
+    config.run.path.mkdir(parents=True, exist_ok=True)
+    for name in ("specimen.h5", "specimen.restart"):
+        shutil.copy(base.run.path / name, config.run.path / name)
 
 
 @pytest.fixture(scope="session")

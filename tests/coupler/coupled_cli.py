@@ -72,13 +72,14 @@ def check_kill_and_restart(base, tmp_path, ranks: int) -> None:
     import numpy as np
     import pytest
 
-    from tests.coupler.test_coupled_runs import _copy_specimen, coupled_config
+    from tests.coupler.conftest import copy_specimen
+    from tests.coupler.test_coupled_runs import coupled_config
     from tests.coupler.test_threading_layer import expected_layers
 
     whole = coupled_config(base, run={"output_dir": str(tmp_path / "whole")})
     killed = coupled_config(base, run={"output_dir": str(tmp_path / "killed")})
     for cfg in (whole, killed):
-        _copy_specimen(base, cfg)
+        copy_specimen(base, cfg)
     reference = run_biaxial(whole, tmp_path / "whole.toml", ranks)
     assert reference["threading_layer"] in expected_layers()
     kill_after_first_checkpoint(killed, tmp_path / "killed.toml", ranks)

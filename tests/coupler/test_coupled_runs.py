@@ -13,6 +13,7 @@ import pytest
 
 from coupler.biaxial import sample_strains
 from coupler.config import ConfigError, config_from_dict
+from tests.coupler.conftest import copy_specimen
 
 pytestmark = pytest.mark.slow
 
@@ -123,7 +124,7 @@ def test_fp32_lattice_gives_the_undrained_response_of_the_fp64_one(prepared, tmp
         config = coupled_config(base, run={"output_dir": str(tmp_path / precision)},
                                 fluid={"precision": precision},
                                 biaxial={"axial_strain_final": 0.002})
-        _copy_specimen(base, config)
+        copy_specimen(base, config)
         runs[precision] = run_undrained_biaxial(config)
     assert abs(runs["fp32"]["fluid_mass_change_rel"]) < 2e-10
     sigma_c = base.specimen.confining_stress
@@ -154,7 +155,7 @@ def test_a_kept_mapping_changes_the_undrained_response_within_its_bound(prepared
         config = coupled_config(base, run={"output_dir": str(tmp_path / f"d{distance}")},
                                 coupling={"remap_distance": distance},
                                 biaxial={"axial_strain_final": 0.002})
-        _copy_specimen(base, config)
+        copy_specimen(base, config)
         runs[distance] = run_undrained_biaxial(config)
     every, kept = runs[0.0], runs[1e-3]
     assert every["lattice_mappings"] == every["lbm_steps"]
@@ -177,14 +178,6 @@ def test_killed_and_restarted_coupled_run_matches_the_uninterrupted_one(prepared
     from tests.coupler.coupled_cli import check_kill_and_restart
 
     check_kill_and_restart(prepared[0], tmp_path, ranks=1)
-
-
-def _copy_specimen(base, config):
-    import shutil
-
-    config.run.path.mkdir(parents=True, exist_ok=True)
-    for name in ("specimen.h5", "specimen.restart"):
-        shutil.copy(base.run.path / name, config.run.path / name)
 
 
 def test_a_dx_given_to_eight_digits_opens_the_prepared_slab(prepared):

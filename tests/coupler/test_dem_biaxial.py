@@ -9,6 +9,7 @@ import pytest
 
 from coupler.biaxial import next_sample_strain, sample_strains
 from coupler.output import read_result
+from tests.coupler.conftest import copy_specimen, small_config
 
 
 def test_cv_keeps_the_area_constant_within_1e_4(sheared_cv):
@@ -32,6 +33,25 @@ def test_samples_snapshots_and_the_end_land_on_their_strains_within_one_step(she
     overshoot = np.array([s["axial_strain"] for s in result.snapshots]) - b.snapshot_strains
     assert np.all((overshoot > -1e-12) & (overshoot < 1.001 * step)), overshoot / step
     assert 0.0 <= summary["axial_strain"] - b.axial_strain_final < 1.001 * step
+
+
+def test_where_a_run_samples_does_not_change_what_it_computes(prepared, tmp_path):
+    # a strain inside a control interval splits it in two runs with the speeds kept, so two
+    # runs sampled at different strains agree bit for bit at their common final strain
+    from coupler.biaxial import run_biaxial
+
+    base, _ = prepared
+    final = []
+    for k, sampling in enumerate(({"sample_strain": 1e-3, "snapshot_strains": [0.0]},
+                                  {"sample_strain": 7e-4, "snapshot_strains": [0.0, 0.0015]})):
+        config = small_config(tmp_path / str(k), biaxial={"axial_strain_final": 0.004,
+                                                          **sampling})
+        copy_specimen(base, config)
+        series = read_result(run_biaxial(config, "cv")["output"]).timeseries
+        final.append({key: column[-1] for key, column in series.items()})
+    assert final[0]["step"] == final[1]["step"]
+    for key in ("axial_strain", "p", "q", "position_left", "force_top", "coordination"):
+        assert final[0][key] == final[1][key], key
 
 
 def test_cv_shearing_builds_deviatoric_stress(sheared_cv):

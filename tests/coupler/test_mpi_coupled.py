@@ -21,8 +21,9 @@ import numpy as np
 import pytest
 
 from lbm.launch import MPIRUN
+from tests.coupler.conftest import copy_specimen
 from tests.coupler.coupled_cli import check_kill_and_restart, run_biaxial, series
-from tests.coupler.test_coupled_runs import _copy_specimen, coupled_config
+from tests.coupler.test_coupled_runs import coupled_config
 
 pytestmark = [pytest.mark.slow, pytest.mark.mpi,
               pytest.mark.skipif(MPIRUN is None, reason="mpirun not found on PATH")]
@@ -35,7 +36,7 @@ def test_two_rank_coupled_run_matches_the_serial_run(prepared, tmp_path):
     serial = coupled_config(base, run={"output_dir": str(tmp_path / "serial")})
     parallel = coupled_config(base, run={"output_dir": str(tmp_path / "parallel")})
     for cfg in (serial, parallel):
-        _copy_specimen(base, cfg)
+        copy_specimen(base, cfg)
     reference = run_undrained_biaxial(serial)
     summary = run_biaxial(parallel, tmp_path / "parallel.toml", 2)
     one, two = series(reference["output"]), series(summary["output"])
