@@ -30,7 +30,7 @@ from coupler.plots import plot_result
 from coupler.prepare import DemRun, equilibrate, load_specimen, open_dem_run
 from coupler.specimen import area_porosity
 from coupler.stress import inertial_number, platen_velocity_for, strains
-from coupler.vtk import write_particles_vtk
+from coupler.vtk import clear_snapshots, write_particles_vtk
 
 MODES = ("cv", "drained")
 STRAIN_TOLERANCE = 1e-12
@@ -59,7 +59,8 @@ class Recorder:
 
     ``sample(extra)`` measures the run (contact and wall stresses, strains, platens, I) and
     appends one row (plus the ``extra`` columns, e.g. pore pressure) to the HDF5 file;
-    particle snapshots are written when the axial strain passes the next snapshot strain.
+    particle snapshots are written when the axial strain passes the next snapshot strain,
+    and the particles of the last sample are kept for the run's final state.
     """
 
     def __init__(self, run: DemRun, h5: ResultFile, vtk_dir: Path, strain_final: float):
@@ -70,6 +71,8 @@ class Recorder:
         self.max_area_change = 0.0
         self.inertial = []
         self.last: dict[str, float] = {}
+        self.last_particles: dict[str, np.ndarray] = {}
+        """The particles at the last sample (the run's final state, ``/particles``)."""
         self.bar = tqdm(total=strain_final, desc="axial strain", unit="", file=sys.stderr,
                         bar_format="{desc}: {n:.4f}/{total:.3f} |{bar}| {elapsed}<{remaining} "
                                    "{postfix}", disable=run.lmp.rank != 0)  # one bar under MPI
@@ -110,6 +113,7 @@ class Recorder:
         self.bar.set_postfix_str(f"q/p' {row['ratio']:.3f} p' {row['p']:.3g} Pa "
                                  f"I {inertial:.1e}")
         self.last = row
+        self.last_particles = {**particles, "stress": sigma_p}
         return row
 
     def close(self) -> None:
@@ -166,6 +170,7 @@ def run_biaxial(config: Config, mode: str) -> dict:
                          confining_stress=s.confining_stress, thickness=s.thickness,
                          specimen_porosity=float(specimen_attrs["porosity"]),
                              specimen_created=str(specimen_attrs["created"]))
+            clear_snapshots(out / f"vtk_{mode}")
             recorder = Recorder(run, h5, out / f"vtk_{mode}", b.axial_strain_final)
             first = recorder.sample()
             _shear(run, recorder, sample_strains(b.sample_strain, b.axial_strain_final,
@@ -173,6 +178,7 @@ def run_biaxial(config: Config, mode: str) -> dict:
                    b.control_steps, strain_per_step)
             recorder.close()
             last = recorder.last
+            h5.write_particles(recorder.last_particles)
             h5.write_walls(NAMES, run.platens.walls)
             summary = {
                 "mode": mode, "particles": s.n_particles,

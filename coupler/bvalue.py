@@ -29,7 +29,7 @@ platens).
 
 from __future__ import annotations
 
-import json
+import datetime
 import sys
 import time
 from pathlib import Path
@@ -41,6 +41,7 @@ from tqdm import tqdm
 from coupler.config import Config, ConfigError
 from coupler.coupled_run import CoupledRun, open_coupled_run
 from coupler.fluid import fluid_units
+from coupler.output import bvalue_rows, config_json
 from coupler.platens import NAMES
 from coupler.prepare import load_specimen
 from coupler.skempton import lattice_fluid_fraction, skempton_b, slab_porosity
@@ -154,13 +155,14 @@ def run_bvalue(config: Config, beta: float, out: Path) -> dict:
             "fluid_mass_change_rel": run.fluid_row()["fluid_mass_change_rel"],
             "lbm_steps": run.solver.step_count, "tau": run.units.tau,
         }
-        with h5py.File(out, "a") as h5:
+        with h5py.File(out, "a") as h5:  # written whole, once the test is done
             if label in h5:
                 del h5[label]
             g = h5.create_group(label)
             g.create_dataset("time", data=np.array(times))
             g.create_dataset("wall_fluid_stress", data=np.array(stresses))
             g.attrs.update(row)
+            g.attrs.update(config=config_json(config), specimen_created=str(attrs["created"]))
     return row
 
 
@@ -192,13 +194,8 @@ def run_bvalue_sweep(config: Config, compressibilities=None) -> dict:
               f"bvalue_stress_increment_rel = {undrained:g}: a skeleton's C_s depends on "
               "the increment, so Skempton's B is not for the same skeleton", file=sys.stderr)
     out = config.run.path / RESULT_FILE
-    with h5py.File(out, "w") as h5:
-        h5.attrs["kind"] = "bvalue"
-    results = []
-    for beta in betas:
-        results.append(run_bvalue(config, beta, out))
-        with h5py.File(out, "a") as h5:  # the table so far survives a killed sweep
-            h5.attrs["results"] = json.dumps(results)
+    keep_matching_tests(out, config, str(load_specimen(config)[2]["created"]))
+    results = [run_bvalue(config, beta, out) for beta in betas]
     print(format_table(results), file=sys.stderr)
     figures = plot_bvalue(out)
     return {"mode": "bvalue", "C_s": results[0]["C_s"], "results": results,
@@ -217,7 +214,19 @@ def format_table(results: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def bvalue_results(path: Path) -> list[dict]:
-    """The Table 2 rows stored in a B-value result file."""
-    with h5py.File(path, "r") as h5:
-        return json.loads(h5.attrs["results"])
+def keep_matching_tests(out: Path, config: Config, specimen_created: str) -> None:
+    """Open (or create) the B-value result file ``out`` for a sweep with ``config``: the
+    tests it holds at other compressibilities stay (a sweep adds to them, and replaces
+    its own), unless they were run on another specimen or with other settings
+    (:data:`coupler.output.BVALUE_SECTIONS`); those are removed, and named."""
+    kept = ({f"beta_{row['beta']:.3g}" for row in bvalue_rows(out, config, specimen_created)}
+            if out.is_file() else set())
+    with h5py.File(out, "a") as h5:
+        stale = [name for name in h5 if name not in kept]
+        for name in stale:
+            del h5[name]
+        h5.attrs.update(kind="bvalue", config=config_json(config),
+                        created=datetime.datetime.now(datetime.timezone.utc).isoformat())
+    if stale:
+        print(f"note: {out} held B-value tests of another specimen or with other settings "
+              f"({', '.join(stale)}); removed", file=sys.stderr)

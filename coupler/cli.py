@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
+import numbers
 import os
 import sys
 from pathlib import Path
@@ -18,14 +20,31 @@ _SERIAL_ONLY = ("prepare", "biaxial", "bvalue", "compare", "demo")
 (LIGGGHTS and the decomposed lattice on all ranks, :mod:`coupler.coupled_run`)."""
 
 
+def _rank() -> str:
+    """This process's MPI rank, from the launcher's environment ("0" without mpirun)."""
+    return os.environ.get("OMPI_COMM_WORLD_RANK", os.environ.get("PMI_RANK", "0"))
+
+
 def _print_json_once(obj: dict) -> None:
     """Print the summary on MPI rank 0 only (every rank of a parallel run has it)."""
-    if os.environ.get("OMPI_COMM_WORLD_RANK", os.environ.get("PMI_RANK", "0")) == "0":
+    if _rank() == "0":
         _print_json(obj)
 
 
 def _print_json(obj: dict) -> None:
-    print(json.dumps(obj, indent=2, sort_keys=False, default=float))
+    """``obj`` as strict JSON: NaN and infinities (a quantity not measured) become null."""
+    print(json.dumps(_finite_or_null(obj), indent=2, sort_keys=False, default=float,
+                     allow_nan=False))
+
+
+def _finite_or_null(obj):
+    if isinstance(obj, dict):
+        return {key: _finite_or_null(value) for key, value in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite_or_null(value) for value in obj]
+    if isinstance(obj, numbers.Real) and not isinstance(obj, numbers.Integral):
+        return float(obj) if math.isfinite(obj) else None   # numpy's floats too
+    return obj
 
 
 def _cmd_info(args: argparse.Namespace) -> int:
@@ -95,9 +114,14 @@ def _cmd_prepare(args: argparse.Namespace) -> int:
     from coupler.config import load_config
     from coupler.prepare import run_prepare
 
-    summary = run_prepare(load_config(args.config), json_summary=args.json)
+    summary = run_prepare(load_config(args.config))
     if args.json:
         _print_json(summary)
+    else:
+        print(f"specimen: {summary['particles']} particles, porosity "
+              f"{summary['porosity']:.4f} (target {summary['target_porosity']:.4f}), p' "
+              f"{summary['p_final']:.4g} Pa, C_s {summary['compressibility_drained']:.3g} "
+              f"1/Pa, in equilibrium: {summary['equilibrium']}\n  {summary['output']}")
     return 0
 
 
@@ -115,6 +139,12 @@ def _cmd_biaxial(args: argparse.Namespace) -> int:
         summary = run_biaxial(config, mode=args.mode)
     if args.json:
         _print_json_once(summary)
+    elif _rank() == "0":
+        fluid = ("" if args.mode != "coupled" else
+                 f", pore pressure {summary['pore_pressure_final']:.4g} Pa")
+        print(f"biaxial {args.mode}: axial strain {summary['axial_strain']:.4g}, p' "
+              f"{summary['p_final']:.4g} Pa, q {summary['q_final']:.4g} Pa{fluid}\n"
+              f"  {summary['output']}")
     return 0
 
 
@@ -139,9 +169,9 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
-    from coupler.plots import plot_result
+    from coupler.plots import plot_file
 
-    for path in plot_result(Path(args.result)):
+    for path in plot_file(Path(args.result)):
         print(path)
     return 0
 
@@ -256,6 +286,7 @@ def main(argv: list[str] | None = None) -> int:
     files written so far stay in its output directory."""
     from coupler.config import ConfigError
     from coupler.coupling import CoupledInstability
+    from coupler.output import ResultFileError
     from coupler.threading_layer import prefer_openmp
     from lbm.errors import LatticeInstability
 
@@ -276,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         return args.func(args)
-    except (ConfigError, FileNotFoundError) as err:
+    except (ConfigError, FileNotFoundError, ResultFileError) as err:
         print(f"demlbm {args.command}: {err}", file=sys.stderr)
         return 2
     except (LatticeInstability, CoupledInstability) as err:

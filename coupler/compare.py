@@ -38,7 +38,7 @@ from coupler.plots import (
     draw_stress_ratio,
     draw_velocity_field,
 )
-from coupler.prepare import SPECIMEN_H5
+from coupler.prepare import load_specimen
 from coupler.undrained import result_path, run_undrained_biaxial
 
 SMALL_STRAIN = 0.04
@@ -79,7 +79,7 @@ def run_comparison(config: Config, compressibilities=None) -> dict:
     """DEM-CV and DEM-LBM at each compressibility (default: ``[fluid]``'s), figures, summary."""
     start = time.perf_counter()
     betas = list(compressibilities or [fluid_units(config).beta])
-    specimen = _root_attr(config.run.path / SPECIMEN_H5, "created")
+    specimen = str(load_specimen(config)[2]["created"])  # or the error naming the fix
     cv_path = config.run.path / "biaxial_cv.h5"
     if not reusable(cv_path, specimen, config, CV_SECTIONS):
         run_biaxial(config, "cv")
@@ -116,12 +116,6 @@ def reusable(path: Path, specimen_created: str, config: Config, sections) -> boo
             return False
         stored = str(h5.attrs.get("config", ""))
     return not config_differences(stored, config, sections)
-
-
-def _root_attr(path: Path, name: str) -> str:
-    """One root attribute of an HDF5 file as a string ("" when absent), nothing else read."""
-    with h5py.File(path, "r") as h5:
-        return str(h5.attrs.get(name, ""))
 
 
 def draw_comparison(cv: Result, coupled: dict, out_dir: Path) -> list[Path]:

@@ -27,6 +27,7 @@ import dataclasses
 import difflib
 import json
 import math
+import os
 import types
 import typing
 from dataclasses import dataclass, field
@@ -73,6 +74,13 @@ class RunConfig:
     def __post_init__(self):
         if not self.output_dir:
             _fail("run", "output_dir", self.output_dir, "must be a non-empty path")
+        existing = Path(self.output_dir).absolute()
+        while not existing.exists():        # the part of the path that is there already
+            existing = existing.parent
+        if not existing.is_dir() or not os.access(existing, os.W_OK | os.X_OK):
+            what = "is a file" if existing.is_file() else "is not writable"
+            _fail("run", "output_dir", self.output_dir,
+                  f"cannot be used: {existing} {what}; give a directory that can be written")
         if self.seed < 0:
             _fail("run", "seed", self.seed, "must be a non-negative integer")
 
@@ -440,6 +448,13 @@ class Config:
                 self.specimen.consolidation_friction,
                 f"must not exceed [material] friction = {self.material.friction}",
             )
+        overlap = expected_overlap(self)
+        if overlap > MAX_EXPECTED_OVERLAP:
+            _fail("specimen", "confining_stress", self.specimen.confining_stress,
+                  f"would press the contacts into each other by about {overlap:.2g} of a "
+                  f"diameter (sigma_c L_z / K^n with [material] normal_stiffness = "
+                  f"{self.material.normal_stiffness:g} N/m; at most {MAX_EXPECTED_OVERLAP} "
+                  "for rigid grains): lower it (Pa, not kPa) or raise normal_stiffness")
         if self.dem.timestep is not None:
             limit = critical_timestep(self) / math.pi
             if self.dem.timestep > limit:
@@ -457,6 +472,19 @@ class Config:
         if self.dem.timestep is not None:
             return self.dem.timestep
         return self.dem.safety_factor * critical_timestep(self)
+
+
+MAX_EXPECTED_OVERLAP = 0.1
+"""Largest mean contact overlap, as a fraction of the diameter, that a configuration may
+ask for (:func:`expected_overlap`); beyond it the grains are no longer nearly rigid."""
+
+
+def expected_overlap(config: Config) -> float:
+    """Mean overlap of the loaded contacts over the diameter at the confining stress, about
+    ``sigma_c L_z / K^n``: a column of discs of diameter d in a slab L_z thick carries
+    sigma_c d L_z per contact (7e-3 measured at Table 1's 50 Pa, this estimate 5.5e-3)."""
+    s = config.specimen
+    return s.confining_stress * s.thickness / config.material.normal_stiffness
 
 
 def contact_material(config: Config, friction: float | None = None) -> ContactMaterial:

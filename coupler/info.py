@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import importlib
 import os
+import string
 import subprocess
 import tempfile
 from pathlib import Path
@@ -20,6 +21,14 @@ _PYTHON_DEPENDENCIES = {
     "matplotlib": "pip install matplotlib (or: make setup)",
     "tqdm": "pip install tqdm (or: make setup)",
 }
+
+
+def _c_string(text: str) -> str:
+    """A string read from a C library without the NUL bytes and whitespace around it.
+
+    Open MPI's library version (4.1, through mpi4py) ends in the C string's terminating
+    NUL, which made ``demlbm info`` binary to grep and put ``\\u0000`` into its JSON."""
+    return text.strip("\x00" + string.whitespace)
 
 
 def _python_dependency(name: str) -> dict:
@@ -47,7 +56,7 @@ def _mpi_library() -> dict:
         }
     return {
         "found": True,
-        "version": MPI.Get_library_version().strip().splitlines()[0],
+        "version": _c_string(MPI.Get_library_version()).splitlines()[0],
         "standard": "%d.%d" % MPI.Get_version(),
     }
 
@@ -70,7 +79,8 @@ def _liggghts() -> dict:
         except LiggghtsNotFound as err:
             return {"found": False, "version": None, "error": str(err), "fix": fix}
         banner = next(
-            (line.strip() for line in log.read_text().splitlines() if line.startswith("LIGGGHTS")),
+            (_c_string(line) for line in log.read_text().splitlines()
+             if line.startswith("LIGGGHTS")),
             "unknown",
         )
     return {"found": True, "version": banner, "library": library}
@@ -89,12 +99,15 @@ def _openmp_runtime() -> dict:
 
 
 def _liggghts_executable() -> dict:
+    """The ``liggghts`` program's version banner from ``liggghts -h``; ``-log none``, as
+    without it the program writes ``log.liggghts`` into the working directory."""
     try:
-        out = subprocess.run(["liggghts", "-h"], capture_output=True, text=True, timeout=30)
+        out = subprocess.run(["liggghts", "-log", "none", "-h"], capture_output=True,
+                             text=True, timeout=30)
     except FileNotFoundError:
         return {"found": False, "fix": "apt-get install -y liggghts"}
     first = next((ln for ln in out.stdout.splitlines() if ln.strip()), "")
-    return {"found": True, "version": first.strip()}
+    return {"found": True, "version": _c_string(first)}
 
 
 def collect_info() -> dict:

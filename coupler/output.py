@@ -36,6 +36,11 @@ Layout (SI units; compression positive; 2D tensors are (.., 2, 2) with 0 = x, 1 
                                    velocity (ny,nx,2) m/s, solid_fraction (ny,nx))
     /summary                   attrs: the run's summary (the dict the command returns)
 
+A B-value file (``bvalue.h5``, kind "bvalue") holds instead one group ``/beta_<beta>/``
+per compressibility: datasets time (s) and wall_fluid_stress (Pa), and attrs the row of
+Table 2 (beta, B, the theories, steady, ...) with the config and the specimen_created of
+its test.
+
 A specimen file also holds, in ``/`` attrs: porosity, confining_stress (Pa),
 compressibility_drained (C_s, 1/Pa), thickness (m), timestep (s), restart (path of the
 LIGGGHTS restart file, relative to the HDF5 file) and the equilibrium measures. A biaxial
@@ -63,6 +68,22 @@ PARTICLE_FIELDS = (
 )
 
 
+class ResultFileError(ValueError):
+    """A file given as a result file that is none (or of a kind the command cannot use)."""
+
+
+def result_kind(path: Path) -> str:
+    """The ``kind`` of a demlbm result file; ResultFileError when ``path`` is no HDF5 file
+    (FileNotFoundError when it does not exist)."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"{path} does not exist")
+    if not path.is_file() or not h5py.is_hdf5(path):
+        raise ResultFileError(f"{path} is not an HDF5 result file of demlbm")
+    with h5py.File(path, "r") as h5:
+        return str(h5.attrs.get("kind", ""))
+
+
 def config_json(config) -> str:
     """The configuration as a JSON string (stored in the file's attributes)."""
     return json.dumps(dataclasses.asdict(config), default=str)
@@ -75,11 +96,12 @@ COUPLED_SECTIONS = CV_SECTIONS + ("fluid", "coupling")
 _SAMPLING_KEYS = ("snapshot_strains", "sample_strain")
 
 
-def config_differences(stored: str, config, sections) -> list[str]:
+def config_differences(stored: str, config, sections, ignore=()) -> list[str]:
     """``[section] key`` of each setting of ``sections`` where ``config`` differs from
     ``stored`` (a result file's ``config`` attribute, :func:`config_json`). Not counted:
-    where a run samples (``snapshot_strains``, ``sample_strain``), and an
-    ``axial_strain_final`` below the stored one (a longer run holds the shorter one)."""
+    where a run samples (``snapshot_strains``, ``sample_strain``), an
+    ``axial_strain_final`` below the stored one (a longer run holds the shorter one), and
+    the settings named in ``ignore`` (as ``"[section] key"``)."""
     then_all = json.loads(stored or "{}")
     now_all = json.loads(config_json(config))
     differ = []
@@ -93,7 +115,35 @@ def config_differences(stored: str, config, sections) -> list[str]:
                     differ.append(f"[{name}] {key}")
             elif then.get(key, object()) != now[key]:
                 differ.append(f"[{name}] {key}")
-    return differ
+    return [d for d in differ if d not in ignore]
+
+
+#: the configuration sections that shape a B-value result, and the settings among them
+#: that do not (each group holds one compressibility, which sets tau, whatever the list or
+#: [fluid]'s own)
+BVALUE_SECTIONS = ("specimen", "material", "dem", "fluid", "coupling")
+BVALUE_FREE = ("[fluid] compressibility", "[fluid] tau", "[coupling] bvalue_compressibilities",
+               "[coupling] checkpoint_interval", "[coupling] loading_ramp_crossings")
+
+
+def bvalue_rows(path: Path, config=None, specimen_created: str | None = None) -> list[dict]:
+    """The Table 2 rows of a B-value result file (one group ``beta_<beta>`` each, the row in
+    its attributes), in ascending beta. With ``config`` and ``specimen_created``: only the
+    rows of tests run on that specimen with the same settings (:data:`BVALUE_SECTIONS`)."""
+    rows = []
+    with h5py.File(path, "r") as h5:
+        for group in h5.values():
+            attrs = {k: v.item() if isinstance(v, np.generic) else v
+                     for k, v in group.attrs.items()}
+            if config is not None and (
+                    attrs.get("specimen_created") != specimen_created
+                    or config_differences(attrs.get("config", ""), config, BVALUE_SECTIONS,
+                                          BVALUE_FREE)):
+                continue
+            attrs.pop("config", None)
+            attrs.pop("specimen_created", None)
+            rows.append(attrs)
+    return sorted(rows, key=lambda row: row["beta"])
 
 
 class ResultFile:

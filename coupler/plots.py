@@ -17,7 +17,6 @@ a figure.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import h5py
@@ -28,7 +27,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.collections import EllipseCollection  # noqa: E402
 
-from coupler.output import Result, read_result  # noqa: E402
+from coupler.output import (  # noqa: E402
+    Result,
+    ResultFileError,
+    bvalue_rows,
+    read_result,
+    result_kind,
+)
 from coupler.stress import deviatoric_strain_rate_grid  # noqa: E402
 
 MARKER_STRAIN = 0.005
@@ -140,8 +145,24 @@ def _save(fig, path: Path) -> Path:
     return path
 
 
+def plot_file(path) -> list[Path]:
+    """The figures of a result file, chosen by its kind: a biaxial run's
+    (:func:`plot_result`) or the B-value tests' (:func:`plot_bvalue`). ResultFileError
+    for another file, or one that holds nothing to draw."""
+    kind = result_kind(path)
+    if kind not in ("biaxial", "bvalue"):
+        raise ResultFileError(f"{path}: a {kind or 'non-demlbm'} file has no figures; give a "
+                              "biaxial result (biaxial_*.h5) or the B-value file (bvalue.h5)")
+    written = plot_result(path) if kind == "biaxial" else plot_bvalue(path)
+    if not written:
+        raise ResultFileError(f"{path} holds nothing to draw yet (fewer than two samples)")
+    return written
+
+
 def plot_result(path) -> list[Path]:
-    """Draw this module's figures for one result file, next to it; return their paths."""
+    """Draw this module's figures for one result file, next to it; return their paths. The
+    field figures of other snapshot strains, left by an earlier run of the same name, are
+    removed first."""
     path = Path(path)
     result = read_result(path)
     stem = path.with_suffix("")
@@ -163,6 +184,8 @@ def plot_result(path) -> list[Path]:
         tag = f"{100 * snap['axial_strain']:.1f}pct"
         for name, draw in (("velocity", draw_velocity_field),
                            ("particle_stress", draw_particle_stress)):
+            for stale in path.parent.glob(f"{stem.name}_{name}_*pct.png"):
+                stale.unlink()
             fig, ax = plt.subplots(figsize=(6, 5))
             draw(ax, snap)
             ax.set_title(f"{title}, axial strain {100 * snap['axial_strain']:.1f} %")
@@ -175,9 +198,9 @@ def plot_bvalue(path) -> list[Path]:
     platens vs time for every compressibility, (b) measured and Skempton B vs compressibility."""
     path = Path(path)
     with h5py.File(path, "r") as h5:
-        rows = json.loads(h5.attrs["results"])
         histories = {name: (g["time"][...], g["wall_fluid_stress"][...])
                      for name, g in h5.items() if "time" in g}
+    rows = bvalue_rows(path)
     fig, (ax_a, ax_b) = plt.subplots(1, 2, figsize=(10, 4))
     # groups are named beta_<beta> (coupler.bvalue): drawn and labelled in order of beta
     for name in sorted(histories, key=lambda n: float(n.removeprefix("beta_"))):

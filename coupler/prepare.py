@@ -331,11 +331,10 @@ def compact(run: DemRun, radii: np.ndarray) -> None:
     platens.set_velocity(NAMES, 0.0)
 
 
-def run_prepare(config: Config, json_summary: bool = False) -> dict:
+def run_prepare(config: Config) -> dict:
     """Prepare the specimen of ``config`` (stages in the module docstring); return a summary.
 
     Writes ``specimen.h5`` and ``specimen.restart`` into ``[run] output_dir``.
-    ``json_summary`` only matters to the caller (the summary is always returned).
     """
     wall_start = time.perf_counter()
     out = config.run.path

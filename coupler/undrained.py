@@ -27,7 +27,6 @@ import numpy as np
 
 from coupler.biaxial import STRAIN_TOLERANCE, Recorder, next_sample_strain, sample_strains
 from coupler.bvalue import RESULT_FILE as BVALUE_FILE
-from coupler.bvalue import bvalue_results
 from coupler.checkpoint import checkpoint_dir
 from coupler.config import Config, ConfigError
 from coupler.coupled_run import CoupledRun, open_coupled_run
@@ -37,13 +36,16 @@ from coupler.output import (
     COUPLED_SECTIONS,
     DiscardedResult,
     ResultFile,
+    bvalue_rows,
     config_differences,
     reopen_result,
 )
 from coupler.platens import NAMES
+from coupler.plots import plot_result
 from coupler.prepare import load_specimen
 from coupler.stress import platen_velocity_for, seepage_stress
 from coupler.threading_layer import running_layer
+from coupler.vtk import clear_snapshots
 
 MAX_OVERLAP_REL = 0.05
 """Mean overlap / diameter above which the run stops: the contacts are exploding."""
@@ -123,16 +125,23 @@ def _check_restart(out: Path, config: Config) -> None:
     """ConfigError unless ``config`` continues the run whose result file is ``out``: the same
     settings of every section that shapes it (:func:`coupler.output.config_differences`;
     where it samples may change, and it may stop earlier: its lattice was sized for the
-    final strain it was started with)."""
+    final strain it was started with). Nor when there is nothing to continue: ``out`` is
+    missing (its settings could not be checked), or the run finished (``out`` has its
+    summary)."""
     if not out.is_file():
-        return  # the checkpoint's own error follows
+        raise ConfigError(f"--restart: there is no result file {out} to continue; run "
+                          "without --restart to start the run")
     with h5py.File(out, "r") as h5:
         stored = str(h5.attrs.get("config", ""))
+        finished = "summary" in h5
     differ = config_differences(stored, config, COUPLED_SECTIONS)
     if differ:
         raise ConfigError(
             f"--restart: {out} was run with other settings of {', '.join(differ)}; restore "
             "them to continue it, or run without --restart to start again")
+    if finished:
+        raise ConfigError(f"--restart: {out} is a finished run (it holds its summary), so "
+                          "there is nothing to continue; run without --restart to run it again")
 
 
 def run_undrained_biaxial(config: Config, restart: bool = False,
@@ -176,9 +185,10 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
                              thickness=platens.thickness,
                              specimen_porosity=float(specimen_attrs["porosity"]),
                              specimen_created=str(specimen_attrs["created"]))
-            recorder = Recorder(run.dem, h5, out.parent / f"vtk_coupled_{beta:.3g}" if writer
-                                else None,
-                                b.axial_strain_final)
+            vtk_dir = out.parent / f"vtk_coupled_{beta:.3g}" if writer else None
+            if writer and not restart:
+                clear_snapshots(vtk_dir)
+            recorder = Recorder(run.dem, h5, vtk_dir, b.axial_strain_final)
             recorder.width0, recorder.height0, recorder.area0 = (platens.width0, platens.height0,
                                                                  platens.area0)
             recorder.pending = recorder.pending[progress.get("snapshots", 0):]
@@ -224,8 +234,11 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
                                time.perf_counter() - wall_start, out)
             summary["confining_stress_error_max"] = confining.worst
             summary["confining_stress_asymmetry_max"] = confining.asymmetry
+            h5.write_particles(recorder.last_particles)
             h5.write_walls(NAMES, list(platens.walls))
             h5.write_summary(summary)
+    if writer:
+        summary["figures"] = [str(p) for p in plot_result(out)]
     return summary
 
 
@@ -238,7 +251,8 @@ def _summary(config, run, first, last, beta, specimen_attrs, wall_clock, out) ->
         "p_final": last["p"], "q_final": last["q"],
         "stress_agreement_rel": last["stress_agreement_rel"],
         "inertial_number": last["inertial_number"], "wall_clock_s": wall_clock,
-        "output": str(out), "beta": beta, "B": measured_b(config, beta),
+        "output": str(out), "beta": beta,
+        "B": measured_b(config, beta, str(specimen_attrs["created"])),
         "pore_pressure_initial": first["pore_pressure"],
         "pore_pressure_final": last["pore_pressure"],
         "pore_pressure_axial_minus_lateral": (last["pore_pressure_axial"]
@@ -330,13 +344,14 @@ def warn_confining_stress(error: float) -> None:
               file=sys.stderr)
 
 
-def measured_b(config: Config, beta: float) -> float:
-    """B of this specimen at ``beta`` from a B-value result file of the same output directory
-    (``demlbm bvalue``), NaN when that test has not been run at this beta."""
+def measured_b(config: Config, beta: float, specimen_created: str) -> float | None:
+    """B at ``beta`` from the B-value result file of the same output directory (``demlbm
+    bvalue``), None when that test has not been run there at this beta, on this specimen
+    (``specimen_created``) and with these settings."""
     path = config.run.path / BVALUE_FILE
     if not path.is_file():
-        return float("nan")
-    for row in bvalue_results(path):
+        return None
+    for row in bvalue_rows(path, config, specimen_created):
         if math.isclose(row["beta"], beta, rel_tol=1e-6):
             return float(row["B"])
-    return float("nan")
+    return None

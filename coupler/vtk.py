@@ -44,3 +44,10 @@ def write_particles_vtk(path: Path, particles: dict[str, np.ndarray]) -> Path:
                   "TENSORS stress double", _block(full.reshape(n * 3, 3))]
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def clear_snapshots(directory: Path) -> None:
+    """Remove the snapshot files an earlier run left in ``directory`` (a new run writes its
+    own; ParaView would read the old ones as frames of the same series)."""
+    for stale in Path(directory).glob("snapshot_*.vtk"):
+        stale.unlink()

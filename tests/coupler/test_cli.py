@@ -67,3 +67,42 @@ def test_info_reports_every_dependency_and_whether_openmp_loads(capsys):
     deps = report["dependencies"]
     assert {"numba", "mpi4py", "liggghts_library", "openmp_runtime"} <= set(deps)
     assert report["ok"] and all(dep["found"] for dep in deps.values()), deps
+
+
+def test_compare_without_a_specimen_tells_to_run_prepare(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f'[run]\noutput_dir = "{tmp_path / "out"}"\n')
+    assert main(["compare", str(cfg)]) == 2
+    assert "no prepared specimen" in capsys.readouterr().err
+
+
+def test_restart_without_a_result_file_is_refused_before_anything_runs(tmp_path, capsys):
+    # with the result file gone, the settings it was run with cannot be checked
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(f'[run]\noutput_dir = "{tmp_path / "out"}"\n')
+    assert main(["biaxial", str(cfg), "--mode", "coupled", "--restart"]) == 2
+    assert "--restart: there is no result file" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda d: d, "is not an HDF5 result file"),
+    (lambda d: d / "missing.h5", "does not exist"),
+    (lambda d: (d / "notes.h5").write_text("text") and d / "notes.h5",
+     "is not an HDF5 result file"),
+])
+def test_plot_of_something_that_is_no_result_file_names_it(make, message, tmp_path, capsys):
+    assert main(["plot", str(make(tmp_path))]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_json_summaries_are_strict_json_with_null_for_what_was_not_measured(capsys):
+    import json
+
+    import numpy as np
+
+    from coupler.cli import _print_json
+
+    _print_json({"B": float("nan"), "rows": [np.float32("inf"), np.float64(0.5), 2, True]})
+    text = capsys.readouterr().out
+    assert json.loads(text, parse_constant=lambda c: pytest.fail(c)) == {
+        "B": None, "rows": [None, 0.5, 2, True]}

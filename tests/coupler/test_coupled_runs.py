@@ -60,6 +60,15 @@ def test_bvalue_matches_skempton_with_the_lattice_fluid_fraction(prepared):
     assert row["B"] == pytest.approx(row["B_theory_lattice"], rel=0.05)
     assert row["B"] < row["B_theory_2d"]          # the paper's gap, explained
     assert abs(row["fluid_mass_change_rel"]) < 1e-9
+    # what a coupled run of this specimen reports as its B: this test's, and none from a
+    # test with another stress increment
+    from coupler.prepare import load_specimen
+    from coupler.undrained import measured_b
+
+    created = str(load_specimen(config)[2]["created"])
+    assert measured_b(config, 2.4e-5, created) == row["B"]
+    assert measured_b(coupled_config(prepared[0], coupling={
+        "bvalue_stress_increment_rel": 0.1}), 2.4e-5, created) is None
 
 
 def test_undrained_biaxial_conserves_fluid_mass_and_raises_pore_pressure(prepared):
@@ -70,6 +79,9 @@ def test_undrained_biaxial_conserves_fluid_mass_and_raises_pore_pressure(prepare
     config = coupled_config(prepared[0])
     s = run_undrained_biaxial(config)
     assert abs(s["fluid_mass_change_rel"]) < 1e-9
+    assert any(p.endswith("_stress_path.png") for p in s["figures"])
+    with pytest.raises(ConfigError, match="--restart: .* is a finished run"):
+        run_undrained_biaxial(config, restart=True)
     assert abs(s["pore_pressure_final"]) > 0.01 * config.specimen.confining_stress
     for key in ("mode", "particles", "porosity", "area_change_rel", "p_final", "q_final",
                 "stress_agreement_rel", "inertial_number", "wall_clock_s", "output", "beta",

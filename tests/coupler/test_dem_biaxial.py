@@ -47,8 +47,13 @@ def test_where_a_run_samples_does_not_change_what_it_computes(prepared, tmp_path
         config = small_config(tmp_path / str(k), biaxial={"axial_strain_final": 0.004,
                                                           **sampling})
         copy_specimen(base, config)
+        stale = config.run.path / "vtk_cv" / "snapshot_0.0100.vtk"   # of an earlier run
+        stale.parent.mkdir()
+        stale.write_text("old")
         series = read_result(run_biaxial(config, "cv")["output"]).timeseries
         final.append({key: column[-1] for key, column in series.items()})
+        assert sorted(p.name for p in stale.parent.iterdir()) == [
+            f"snapshot_{e:.4f}.vtk" for e in sampling["snapshot_strains"]]
     assert final[0]["step"] == final[1]["step"]
     for key in ("axial_strain", "p", "q", "position_left", "force_top", "coordination"):
         assert final[0][key] == final[1][key], key
@@ -85,6 +90,9 @@ def test_result_file_layout_is_readable(sheared_cv):
     assert len(strains) == len(config.biaxial.snapshot_strains)
     n = config.specimen.n_particles
     assert all(s["stress"].shape == (n, 2, 2) for s in result.snapshots)
+    # the final state, as at the last sample
+    assert result.particles["positions"].shape == (n, 3)
+    assert result.particles["stress"].shape == (n, 2, 2)
 
 
 def test_figures_and_vtk_files_are_written(sheared_cv):
@@ -95,6 +103,17 @@ def test_figures_and_vtk_files_are_written(sheared_cv):
     vtk = sorted((config.run.path / "vtk_cv").glob("*.vtk"))
     assert len(vtk) == len(config.biaxial.snapshot_strains)
     assert vtk[0].read_text().startswith("# vtk DataFile Version 3.0")
+
+
+def test_plot_draws_a_biaxial_result_and_names_a_file_without_figures(sheared_cv):
+    from coupler.output import ResultFileError
+    from coupler.plots import plot_file
+
+    config, summary = sheared_cv
+    assert {p.name for p in plot_file(summary["output"])} >= {
+        "biaxial_cv_stress_path.png", "biaxial_cv_stress_ratio.png"}
+    with pytest.raises(ResultFileError, match="a specimen file has no figures"):
+        plot_file(config.run.path / "specimen.h5")
 
 
 def test_plot_result_redraws_from_the_hdf5(sheared_cv):

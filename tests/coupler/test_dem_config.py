@@ -104,3 +104,13 @@ def test_paper_config_holds_table_1():
         1.43e-2, 2.86e-3, 0.1, 0.5)
     assert (config.fluid.viscosity, config.fluid.density, config.fluid.dx) == (
         1.12e-3, 1000.0, 0.123e-6)
+
+
+def test_an_output_dir_that_is_a_file_or_a_stress_in_kpa_is_refused():
+    with pytest.raises(ConfigError, match=r"\[run\] output_dir = .*: cannot be used: .* is a "
+                                          r"file"):
+        config_from_dict({"run": {"output_dir": __file__}})
+    # 100 kPa given for 100 Pa: contacts pressed 11 diameters deep by sigma_c L_z / K^n
+    with pytest.raises(ConfigError, match=r"\[specimen\] confining_stress = 100000.0: would "
+                                          r"press the contacts .* about 11 of a diameter"):
+        config_from_dict({"specimen": {"confining_stress": 1e5}})

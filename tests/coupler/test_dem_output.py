@@ -64,3 +64,39 @@ def test_vtk_file_lists_every_particle_with_its_data(tmp_path):
     for header in (f"POINTS {n} double", f"POINT_DATA {n}", "VECTORS velocity double",
                    "TENSORS stress double", "SCALARS radius double 1"):
         assert header in text
+
+
+def test_bvalue_rows_are_those_of_this_specimen_and_settings_and_a_sweep_keeps_them(tmp_path):
+    # a B-value file holds one group per compressibility (the row in its attributes); a
+    # coupled run takes B only from a test of its own specimen and settings, and a new
+    # sweep keeps those and removes the rest
+    from coupler.bvalue import keep_matching_tests
+    from coupler.output import bvalue_rows, config_json
+
+    config = config_from_dict({"run": {"output_dir": str(tmp_path)}})
+    other = config_from_dict({"run": {"output_dir": str(tmp_path)},
+                              "coupling": {"bvalue_stress_increment_rel": 0.1}})
+    other_beta = config_from_dict({"run": {"output_dir": str(tmp_path)},
+                                   "fluid": {"compressibility": 1e-6},
+                                   "coupling": {"bvalue_compressibilities": [1e-6]}})
+    path = tmp_path / "bvalue.h5"
+    with h5py.File(path, "w") as h5:
+        h5.attrs["kind"] = "bvalue"
+        for beta, cfg, created in ((2.4e-5, config, "A"), (1e-5, other, "A"),
+                                   (5e-6, config, "B"), (7e-6, other_beta, "A"), (3e-6, None, "")):
+            g = h5.create_group(f"beta_{beta:.3g}")
+            g.attrs.update(beta=beta, B=0.5, steady=True)
+            if cfg is not None:        # the last: a group of an older file, without them
+                g.attrs.update(config=config_json(cfg), specimen_created=created)
+    rows = bvalue_rows(path, config, "A")
+    assert [r["beta"] for r in rows] == [7e-6, 2.4e-5]
+    assert rows[0]["steady"] is True and "config" not in rows[0]
+    assert len(bvalue_rows(path)) == 5                     # all of them, for the figure
+    keep_matching_tests(path, config, "A")
+    with h5py.File(path, "r") as h5:
+        assert sorted(h5) == ["beta_2.4e-05", "beta_7e-06"]
+        assert h5.attrs["kind"] == "bvalue" and h5.attrs["config"] == config_json(config)
+    # a sweep killed before its first test ended leaves a file without groups: no rows
+    fresh = tmp_path / "fresh.h5"
+    keep_matching_tests(fresh, config, "A")
+    assert bvalue_rows(fresh, config, "A") == []

@@ -8,7 +8,7 @@ import json
 import pytest
 
 from lbm.validation import CASES, ValidationResult
-from lbm.validation.drag import run_drag
+from lbm.validation.drag import MAX_BOX_CELLS, box_cells, run_drag
 from lbm.validation.momentum import run_momentum
 from lbm.validation.taylor_green import run_taylor_green
 from lbm.validation.torque import run_torque
@@ -44,6 +44,32 @@ def test_drag_on_sphere_array_at_6_cells_per_diameter_within_10_percent():
     # Zick & Homsy phi = 0.125; 6 cells per diameter measured 6.5% low at tau = 0.6
     r = run_drag(reduced=True, solid_fraction=0.125, cells_per_diameter=6)
     assert r.rel_error < 0.10
+
+
+@pytest.mark.parametrize("cells, message", [
+    (0, "must be a positive finite number"), (-2, "must be a positive finite number"),
+    (float("nan"), "must be a positive finite number"),
+    (float("inf"), "must be a positive finite number"),
+    (1e9, r"makes a box of \d+\^3 cells at solid_fraction 0.125; this case runs boxes "
+          r"of 3\^3 to 256\^3"),
+    (1.0, r"makes a box of 2\^3 cells"),
+])
+def test_drag_refuses_cells_per_diameter_it_cannot_run_naming_it(cells, message):
+    # before: a 0-cell box, "negative dimensions", NaN/inf to int; now one clear message
+    with pytest.raises(ValueError, match=message):
+        run_drag(reduced=True, solid_fraction=0.125, cells_per_diameter=cells)
+
+
+@pytest.mark.parametrize("phi", [0.0, -0.125, 0.3, 0.6, float("nan"), float("inf")])
+def test_drag_refuses_solid_fractions_without_a_reference_value(phi):
+    with pytest.raises(ValueError, match="solid_fraction must be one of"):
+        run_drag(reduced=True, solid_fraction=phi)
+
+
+def test_drag_box_is_at_most_max_box_cells():
+    assert box_cells(0.125, 159.1) == MAX_BOX_CELLS < box_cells(0.125, 159.2)
+    with pytest.raises(ValueError, match=r"box of 257\^3 cells"):
+        run_drag(reduced=True, solid_fraction=0.125, cells_per_diameter=159.2)
 
 
 def test_torque_on_rotating_sphere_matches_periodic_rotlet_correction():
