@@ -74,7 +74,7 @@ class Recorder:
         self.last_particles: dict[str, np.ndarray] = {}
         """The particles at the last sample (the run's final state, ``/particles``)."""
         self.bar = tqdm(total=strain_final, desc="axial strain", unit="", file=sys.stderr,
-                        bar_format="{desc}: {n:.4f}/{total:.3f} |{bar}| {elapsed}<{remaining} "
+                        bar_format="{desc}: {n:.4g}/{total:.4g} |{bar}| {elapsed}<{remaining} "
                                    "{postfix}", disable=run.lmp.rank != 0)  # one bar under MPI
 
     def strain(self) -> dict[str, float]:

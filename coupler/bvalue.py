@@ -116,8 +116,9 @@ def run_bvalue(config: Config, beta: float, out: Path) -> dict:
         max_steps = int(config.coupling.bvalue_max_time / run.units.dt)
         times, stresses, windows = [], [], []
         steady = False
-        with tqdm(total=max_steps, desc=f"B-value beta={beta:.3g}", file=sys.stderr,
-                  leave=False) as bar:
+        # the test stops at a window's end: at most the first one past the cap
+        with tqdm(total=-(-max_steps // window) * window, desc=f"B-value beta={beta:.3g}",
+                  file=sys.stderr, leave=False) as bar:
             while run.solver.step_count < max_steps:
                 chunk, chunk_total = [], []
                 for _ in range(window):
@@ -197,6 +198,12 @@ def run_bvalue_sweep(config: Config, compressibilities=None) -> dict:
     keep_matching_tests(out, config, str(load_specimen(config)[2]["created"]))
     results = [run_bvalue(config, beta, out) for beta in betas]
     print(format_table(results), file=sys.stderr)
+    for row in results:
+        if not row["steady"]:
+            print(f"warning: at beta = {row['beta']:.3g} 1/Pa the wall fluid stress was not "
+                  f"steady by [coupling] bvalue_max_time = {config.coupling.bvalue_max_time:g}"
+                  f" s, so its B = {row['B']:.3f} is not the end value; raise "
+                  "bvalue_max_time", file=sys.stderr)
     figures = plot_bvalue(out)
     return {"mode": "bvalue", "C_s": results[0]["C_s"], "results": results,
             "output": str(out), "figures": [str(f) for f in figures],

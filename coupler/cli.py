@@ -230,7 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_info)
 
     p = sub.add_parser("validate", help="run a validation case against its reference")
-    p.add_argument("case", help="case name, or 'all'")
+    p.add_argument("case", help="case name (an unknown one lists them all), or 'all'")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--reduced", action="store_true", help="small, fast version of the case")
     p.add_argument("--solid-fraction", type=float, default=None, help="drag case only")
@@ -257,9 +257,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_bvalue)
 
-    p = sub.add_parser("compare", help="DEM-CV and DEM-LBM side by side (Figs. 5-9)")
+    p = sub.add_parser("compare", help="DEM-CV and DEM-LBM side by side (Figs. 5-10)")
     p.add_argument("config")
-    p.add_argument("--compressibility", type=_compressibility_list, default=None)
+    p.add_argument("--compressibility", type=_compressibility_list, default=None,
+                   help="comma-separated fluid compressibilities of the DEM-LBM runs, 1/Pa "
+                   "(default: [fluid]'s)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd_compare)
 
