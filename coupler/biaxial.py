@@ -126,7 +126,7 @@ def _shear(run: DemRun, recorder: Recorder, schedule: np.ndarray, control_steps:
     sample there. The platens are controlled every ``control_steps`` steps from the start,
     whatever the schedule: where a strain falls inside a control interval, the interval is
     run in two parts with the speeds kept, so where a run samples does not change what it
-    computes (:data:`coupler.output.CV_SECTIONS` leaves the sampling keys out)."""
+    computes (so :func:`coupler.output.config_differences` leaves the sampling keys out)."""
     interval = control_steps * run.config.timestep
     left = 0                      # steps of the current control interval still to run
     for target in schedule[1:]:

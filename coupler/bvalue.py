@@ -156,14 +156,14 @@ def run_bvalue(config: Config, beta: float, out: Path) -> dict:
             "fluid_mass_change_rel": run.fluid_row()["fluid_mass_change_rel"],
             "lbm_steps": run.solver.step_count, "tau": run.units.tau,
         }
-        with h5py.File(out, "a") as h5:  # written whole, once the test is done
-            if label in h5:
+        with h5py.File(out, "a") as h5:  # once the test is done; its row last (a group
+            if label in h5:              # without one is skipped, coupler.output.bvalue_rows)
                 del h5[label]
             g = h5.create_group(label)
             g.create_dataset("time", data=np.array(times))
             g.create_dataset("wall_fluid_stress", data=np.array(stresses))
-            g.attrs.update(row)
             g.attrs.update(config=config_json(config), specimen_created=str(attrs["created"]))
+            g.attrs.update(row)
     return row
 
 
@@ -232,8 +232,10 @@ def keep_matching_tests(out: Path, config: Config, specimen_created: str) -> Non
         stale = [name for name in h5 if name not in kept]
         for name in stale:
             del h5[name]
+        if "results" in h5.attrs:    # the table of an older version (now in the groups)
+            del h5.attrs["results"]
         h5.attrs.update(kind="bvalue", config=config_json(config),
                         created=datetime.datetime.now(datetime.timezone.utc).isoformat())
     if stale:
-        print(f"note: {out} held B-value tests of another specimen or with other settings "
-              f"({', '.join(stale)}); removed", file=sys.stderr)
+        print(f"note: {out} held B-value tests of another specimen, with other settings or "
+              f"of an older version of demlbm ({', '.join(stale)}); removed", file=sys.stderr)

@@ -38,6 +38,8 @@ def _print_json(obj: dict) -> None:
 
 
 def _finite_or_null(obj):
+    if hasattr(obj, "tolist"):          # numpy arrays and scalars
+        obj = obj.tolist()
     if isinstance(obj, dict):
         return {key: _finite_or_null(value) for key, value in obj.items()}
     if isinstance(obj, (list, tuple)):

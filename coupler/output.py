@@ -1,9 +1,11 @@
-"""HDF5 result files: one per run (specimen preparation or biaxial test).
+"""HDF5 result files: one per run (specimen preparation or biaxial test), and the B-value
+tests of an output directory in one file.
 
 Layout (SI units; compression positive; 2D tensors are (.., 2, 2) with 0 = x, 1 = y)::
 
-    /                      attrs: kind ("specimen" | "biaxial" | ...), mode ("cv", "drained",
-                           ...), config (the run's Config as JSON), created (UTC ISO time)
+    /                      attrs: kind ("specimen" | "biaxial" | "bvalue"), mode ("cv",
+                           "drained", "coupled"), config (the run's Config as JSON),
+                           created (UTC ISO time)
     /particles/            the final (specimen: consolidated) state, rows sorted by atom ID
         ids (N,) int64, positions (N,3) m, velocities (N,3) m/s,
         angular_velocities (N,3) rad/s, radii (N,) m, masses (N,) kg,
@@ -29,17 +31,19 @@ Layout (SI units; compression positive; 2D tensors are (.., 2, 2) with 0 = x, 1 
                                    to it: a change is a node crossing), seconds_<part>,
                                    lbm_step;
                                    callers may add any further column (NaN-padded).
-    /snapshots/<nnn>/          attrs: axial_strain, time; datasets as in /particles plus
-                                   stress (N,2,2) Pa; <nnn> = 000, 001, ...
+    /snapshots/<nnn>/          attrs: axial_strain, time; datasets as in /particles;
+                                   <nnn> = 000, 001, ...
     /fluid/<nnn>/              coupled runs: attrs axial_strain; one dataset per fluid field
                                    of the lattice mid-plane (e.g. pressure (ny,nx) Pa,
                                    velocity (ny,nx,2) m/s, solid_fraction (ny,nx))
-    /summary                   attrs: the run's summary (the dict the command returns)
+    /summary                   attrs: the run's summary (the dict the command returns; a
+                                   None, e.g. B not measured, is the string "none")
 
-A B-value file (``bvalue.h5``, kind "bvalue") holds instead one group ``/beta_<beta>/``
-per compressibility: datasets time (s) and wall_fluid_stress (Pa), and attrs the row of
-Table 2 (beta, B, the theories, steady, ...) with the config and the specimen_created of
-its test.
+A B-value file (``bvalue.h5``, kind "bvalue"; ``config`` and ``created`` of the last
+sweep, which added to it) holds instead one group ``/beta_<beta>/`` per compressibility
+(``<beta>`` as ``%.3g``): datasets time (s) and wall_fluid_stress (Pa), and attrs the row
+of Table 2 (beta, B, the theories, steady, ...) with the config and the specimen_created
+of its test.
 
 A specimen file also holds, in ``/`` attrs: porosity, confining_stress (Pa),
 compressibility_drained (C_s, 1/Pa), thickness (m), timestep (s), restart (path of the
@@ -120,10 +124,12 @@ def config_differences(stored: str, config, sections, ignore=()) -> list[str]:
 
 #: the configuration sections that shape a B-value result, and the settings among them
 #: that do not (each group holds one compressibility, which sets tau, whatever the list or
-#: [fluid]'s own)
-BVALUE_SECTIONS = ("specimen", "material", "dem", "fluid", "coupling")
+#: [fluid]'s own; of [biaxial], the platens' servo_gain and control_steps count)
+BVALUE_SECTIONS = ("specimen", "material", "dem", "biaxial", "fluid", "coupling")
 BVALUE_FREE = ("[fluid] compressibility", "[fluid] tau", "[coupling] bvalue_compressibilities",
-               "[coupling] checkpoint_interval", "[coupling] loading_ramp_crossings")
+               "[coupling] checkpoint_interval", "[coupling] loading_ramp_crossings",
+               "[biaxial] axial_strain_final", "[biaxial] platen_velocity",
+               "[biaxial] inertial_number")
 
 
 def bvalue_rows(path: Path, config=None, specimen_created: str | None = None) -> list[dict]:
@@ -135,6 +141,8 @@ def bvalue_rows(path: Path, config=None, specimen_created: str | None = None) ->
         for group in h5.values():
             attrs = {k: v.item() if isinstance(v, np.generic) else v
                      for k, v in group.attrs.items()}
+            if "beta" not in attrs:
+                continue          # a test killed while its group was written
             if config is not None and (
                     attrs.get("specimen_created") != specimen_created
                     or config_differences(attrs.get("config", ""), config, BVALUE_SECTIONS,

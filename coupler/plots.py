@@ -17,6 +17,7 @@ a figure.
 
 from __future__ import annotations
 
+import glob
 from pathlib import Path
 
 import h5py
@@ -155,7 +156,8 @@ def plot_file(path) -> list[Path]:
                               "biaxial result (biaxial_*.h5) or the B-value file (bvalue.h5)")
     written = plot_result(path) if kind == "biaxial" else plot_bvalue(path)
     if not written:
-        raise ResultFileError(f"{path} holds nothing to draw yet (fewer than two samples)")
+        what = "fewer than two samples" if kind == "biaxial" else "no finished B-value test"
+        raise ResultFileError(f"{path} holds nothing to draw yet ({what})")
     return written
 
 
@@ -178,14 +180,15 @@ def plot_result(path) -> list[Path]:
             fig, ax = plt.subplots(figsize=(5, 4))
             draw_volumetric_strain(ax, result)
             written.append(_save(fig, Path(f"{stem}_volumetric_strain.png")))
+    fields = (("velocity", draw_velocity_field), ("particle_stress", draw_particle_stress))
+    for name, _ in fields:
+        for stale in path.parent.glob(f"{glob.escape(stem.name)}_{name}_*pct.png"):
+            stale.unlink()
     moving = [s for s in result.snapshots if s["axial_strain"] > 0]
     if moving:
         snap = min(moving, key=lambda s: abs(s["axial_strain"] - FIELD_STRAIN))
         tag = f"{100 * snap['axial_strain']:.1f}pct"
-        for name, draw in (("velocity", draw_velocity_field),
-                           ("particle_stress", draw_particle_stress)):
-            for stale in path.parent.glob(f"{stem.name}_{name}_*pct.png"):
-                stale.unlink()
+        for name, draw in fields:
             fig, ax = plt.subplots(figsize=(6, 5))
             draw(ax, snap)
             ax.set_title(f"{title}, axial strain {100 * snap['axial_strain']:.1f} %")
@@ -195,12 +198,15 @@ def plot_result(path) -> list[Path]:
 
 def plot_bvalue(path) -> list[Path]:
     """Fig. 4 from a B-value result file (``coupler.bvalue``): (a) mean fluid stress on the
-    platens vs time for every compressibility, (b) measured and Skempton B vs compressibility."""
+    platens vs time for every compressibility, (b) measured and Skempton B vs compressibility
+    (none when the file holds no finished test)."""
     path = Path(path)
     with h5py.File(path, "r") as h5:
         histories = {name: (g["time"][...], g["wall_fluid_stress"][...])
                      for name, g in h5.items() if "time" in g}
     rows = bvalue_rows(path)
+    if not rows:
+        return []
     fig, (ax_a, ax_b) = plt.subplots(1, 2, figsize=(10, 4))
     # groups are named beta_<beta> (coupler.bvalue): drawn and labelled in order of beta
     for name in sorted(histories, key=lambda n: float(n.removeprefix("beta_"))):

@@ -135,13 +135,15 @@ def _check_restart(out: Path, config: Config) -> None:
         stored = str(h5.attrs.get("config", ""))
         finished = "summary" in h5
     differ = config_differences(stored, config, COUPLED_SECTIONS)
+    if finished:
+        also = f", and it was run with other settings of {', '.join(differ)}" if differ else ""
+        raise ConfigError(f"--restart: {out} is a finished run (it holds its summary), so "
+                          f"there is nothing to continue{also}; run without --restart to run "
+                          "it again")
     if differ:
         raise ConfigError(
             f"--restart: {out} was run with other settings of {', '.join(differ)}; restore "
             "them to continue it, or run without --restart to start again")
-    if finished:
-        raise ConfigError(f"--restart: {out} is a finished run (it holds its summary), so "
-                          "there is nothing to continue; run without --restart to run it again")
 
 
 def run_undrained_biaxial(config: Config, restart: bool = False,
@@ -201,7 +203,9 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
             while True:
                 tick = time.perf_counter()
                 strain = recorder.strain()["axial"]
-                if strain >= next_sample - STRAIN_TOLERANCE:
+                # the final strain too: a restart may stop earlier than the run began to
+                if (strain >= next_sample - STRAIN_TOLERANCE
+                        or strain >= b.axial_strain_final - STRAIN_TOLERANCE):
                     pending = len(recorder.pending)
                     row = recorder.sample(fluid_columns(run))
                     check_overlaps(run, row)
@@ -351,7 +355,12 @@ def measured_b(config: Config, beta: float, specimen_created: str) -> float | No
     path = config.run.path / BVALUE_FILE
     if not path.is_file():
         return None
-    for row in bvalue_rows(path, config, specimen_created):
+    try:
+        rows = bvalue_rows(path, config, specimen_created)
+    except OSError as err:        # not HDF5, truncated, or open in a sweep that is running
+        print(f"warning: B not read from {path}: {err}", file=sys.stderr)
+        return None
+    for row in rows:
         if math.isclose(row["beta"], beta, rel_tol=1e-6):
             return float(row["B"])
     return None

@@ -102,7 +102,8 @@ def test_json_summaries_are_strict_json_with_null_for_what_was_not_measured(caps
 
     from coupler.cli import _print_json
 
-    _print_json({"B": float("nan"), "rows": [np.float32("inf"), np.float64(0.5), 2, True]})
+    _print_json({"B": float("nan"), "rows": [np.float32("inf"), np.float64(0.5), 2, True],
+                 "array": np.array([np.nan, 1.5])})
     text = capsys.readouterr().out
     assert json.loads(text, parse_constant=lambda c: pytest.fail(c)) == {
-        "B": None, "rows": [None, 0.5, 2, True]}
+        "B": None, "rows": [None, 0.5, 2, True], "array": [None, 1.5]}

@@ -110,8 +110,11 @@ def test_plot_draws_a_biaxial_result_and_names_a_file_without_figures(sheared_cv
     from coupler.plots import plot_file
 
     config, summary = sheared_cv
+    stale = config.run.path / "biaxial_cv_velocity_9.9pct.png"   # of an earlier run
+    stale.write_bytes(b"")
     assert {p.name for p in plot_file(summary["output"])} >= {
         "biaxial_cv_stress_path.png", "biaxial_cv_stress_ratio.png"}
+    assert not stale.exists()
     with pytest.raises(ResultFileError, match="a specimen file has no figures"):
         plot_file(config.run.path / "specimen.h5")
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import h5py
 import numpy as np
+import pytest
 
 from coupler.config import config_from_dict
 from coupler.output import ResultFile, read_result, reopen_result
@@ -100,3 +101,8 @@ def test_bvalue_rows_are_those_of_this_specimen_and_settings_and_a_sweep_keeps_t
     fresh = tmp_path / "fresh.h5"
     keep_matching_tests(fresh, config, "A")
     assert bvalue_rows(fresh, config, "A") == []
+    from coupler.output import ResultFileError
+    from coupler.plots import plot_file
+
+    with pytest.raises(ResultFileError, match="nothing to draw yet .no finished B-value test"):
+        plot_file(fresh)
