@@ -35,6 +35,9 @@ from coupler.vtk import clear_snapshots, write_particles_vtk
 MODES = ("cv", "drained")
 STRAIN_TOLERANCE = 1e-12
 """Two axial strains closer than this are the same sample (and a target is reached)."""
+SIDE_STRESS_TOLERANCE = 0.05
+"""Departure of a drained run's final mean side-platen stress from sigma_c, as a fraction of
+sigma_c, above which the run warns."""
 
 
 def sample_strains(sample_strain: float, final: float, snapshots: Iterable[float]) -> np.ndarray:
@@ -141,6 +144,11 @@ def _shear(run: DemRun, recorder: Recorder, schedule: np.ndarray, control_steps:
         recorder.sample()
 
 
+def side_stress_error(row: dict[str, float], sigma_c: float) -> float:
+    """|mean stress of the side platens - sigma_c| / sigma_c of one time-series row."""
+    return abs(0.5 * (row["stress_left"] + row["stress_right"]) - sigma_c) / sigma_c
+
+
 def run_biaxial(config: Config, mode: str) -> dict:
     """Shear the prepared specimen of ``config`` in ``mode`` (``cv`` or ``drained``) to
     ``[biaxial] axial_strain_final``; write ``biaxial_<mode>.h5``, VTK snapshots and figures
@@ -192,11 +200,17 @@ def run_biaxial(config: Config, mode: str) -> dict:
                 "stress_agreement_rel_final": last["stress_agreement_rel"],
                 "inertial_number": float(np.mean(recorder.inertial or [0.0])),
                 "inertial_number_max": float(np.max(recorder.inertial or [0.0])),
+                "side_stress_error_final": side_stress_error(last, s.confining_stress),
                 "platen_velocity": velocity, "timestep": config.timestep,
                 "steps": run.platens.steps, "liggghts_s": run.platens.liggghts_seconds,
                 "output": str(h5_path.resolve()),
             }
             summary["wall_clock_s"] = time.perf_counter() - wall_start
             h5.write_summary(summary)
+    if mode == "drained" and summary["side_stress_error_final"] > SIDE_STRESS_TOLERANCE:
+        print(f"warning: the side platens ended at a mean stress "
+              f"{summary['side_stress_error_final']:.2f} of sigma_c away from it (tolerance "
+              f"{SIDE_STRESS_TOLERANCE}): their stress servo lags the shearing at this rate; "
+              "lower [biaxial] inertial_number / platen_velocity", file=sys.stderr)
     summary["figures"] = [str(p) for p in plot_result(h5_path)]
     return summary

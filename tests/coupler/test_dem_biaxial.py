@@ -143,13 +143,18 @@ def test_cv_equivalent_pore_pressure_starts_at_zero_and_is_drawn_in_the_comparis
     assert paths[0].name == "compare_stress_paths.png" and paths[0].stat().st_size > 0
 
 
-def test_drained_side_platens_hold_the_confining_stress(prepared):
-    from coupler.biaxial import run_biaxial
+def test_drained_side_platens_hold_the_confining_stress(prepared, capsys):
+    from coupler.biaxial import SIDE_STRESS_TOLERANCE, run_biaxial
 
     config, _ = prepared
     summary = run_biaxial(config, "drained")
     series = read_result(summary["output"]).timeseries
     side = 0.5 * (series["stress_left"] + series["stress_right"])
+    sigma_c = config.specimen.confining_stress
+    assert summary["side_stress_error_final"] == pytest.approx(abs(side[-1] - sigma_c) / sigma_c)
+    # the run warns when it ended further than 5% from sigma_c, and only then
+    warned = "warning: the side platens ended" in capsys.readouterr().err
+    assert warned == (summary["side_stress_error_final"] > SIDE_STRESS_TOLERANCE)
     # servo on the side platens; shearing at I = 1e-3 leaves a dynamic error: 10 % on the
     # mean over the run, and the volume changes (dilation or contraction)
     assert np.mean(side[1:]) == pytest.approx(config.specimen.confining_stress, rel=0.1)
