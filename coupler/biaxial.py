@@ -71,6 +71,9 @@ class Recorder:
         platens = run.platens
         self.width0, self.height0, self.area0 = platens.width, platens.height, platens.area
         self.pending = sorted(run.config.biaxial.snapshot_strains)
+        self.snapshots_written = 0
+        self.snapshot_strain = -1.0
+        """Axial strain of the last snapshot written (-1 before the first)."""
         self.max_area_change = 0.0
         self.inertial = []
         self.last: dict[str, float] = {}
@@ -108,6 +111,8 @@ class Recorder:
         self.h5.append(row)
         while self.pending and eps["axial"] >= self.pending[0] - STRAIN_TOLERANCE:
             self.pending.pop(0)
+            self.snapshots_written += 1
+            self.snapshot_strain = eps["axial"]
             self.h5.write_snapshot({**particles, "stress": sigma_p}, eps["axial"], platens.time)
             if self.vtk_dir is not None:     # None: an MPI rank that does not write
                 write_particles_vtk(self.vtk_dir / f"snapshot_{eps['axial']:.4f}.vtk",
@@ -118,6 +123,13 @@ class Recorder:
         self.last = row
         self.last_particles = {**particles, "stress": sigma_p}
         return row
+
+    def resume(self, written: int, last_strain: float) -> None:
+        """Continue after ``written`` snapshots, the last at ``last_strain``: the snapshot
+        strains still to come are those beyond it (of the configuration now, which a
+        restart may have changed)."""
+        self.snapshots_written, self.snapshot_strain = written, last_strain
+        self.pending = [e for e in self.pending if e > last_strain + STRAIN_TOLERANCE]
 
     def close(self) -> None:
         self.bar.close()

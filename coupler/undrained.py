@@ -193,28 +193,36 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
             recorder = Recorder(run.dem, h5, vtk_dir, b.axial_strain_final)
             recorder.width0, recorder.height0, recorder.area0 = (platens.width0, platens.height0,
                                                                  platens.area0)
-            recorder.pending = recorder.pending[progress.get("snapshots", 0):]
+            written = progress.get("snapshots", 0)
+            last = progress.get("snapshot_strain")
+            if last is None:   # a checkpoint of an older demlbm: the strain of that count
+                last = (sorted(b.snapshot_strains)[:written] or [-1.0])[-1]
+            recorder.resume(written, last)
             samples = progress.get("samples", 0)
             first = progress.get("first")
             confining = ConfiningMonitor(sigma_c + run.initial_pore_pressure, sigma_c,
                                          **progress.get("confining", {}))
-            next_sample = progress.get("next_sample", 0.0)
             schedule = sample_strains(b.sample_strain, b.axial_strain_final, b.snapshot_strains)
+            # continued: the next strain of this configuration's list (a restart may have
+            # changed it) after the last sample; an older checkpoint kept only its own next
+            last_sample = progress.get("last_sample")
+            next_sample = (progress.get("next_sample", 0.0) if last_sample is None
+                           else next_sample_strain(schedule, last_sample))
             while True:
                 tick = time.perf_counter()
                 strain = recorder.strain()["axial"]
                 # the final strain too: a restart may stop earlier than the run began to
                 if (strain >= next_sample - STRAIN_TOLERANCE
                         or strain >= b.axial_strain_final - STRAIN_TOLERANCE):
-                    pending = len(recorder.pending)
+                    before = recorder.snapshots_written
                     row = recorder.sample(fluid_columns(run))
                     check_overlaps(run, row)
-                    if len(recorder.pending) < pending:
+                    if recorder.snapshots_written > before:
                         h5.write_fluid_field(fluid_midplane(run), row["axial_strain"])
                     samples += 1
                     confining.close_interval()
                     first = first or {k: row[k] for k in ("pore_pressure", "p", "q")}
-                    next_sample = next_sample_strain(schedule, strain)
+                    last_sample, next_sample = strain, next_sample_strain(schedule, strain)
                     rate = run.stepper.timer.steps_per_second()
                     recorder.bar.set_postfix_str(
                         ("" if rate is None else f"{rate:.0f} LBM steps/s ")
@@ -224,9 +232,11 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
                 run.step()
                 confining.add(platens)
                 if run.solver.step_count % config.coupling.checkpoint_interval == 0:
-                    run.checkpoint(ckpt, {"samples": samples, "next_sample": next_sample,
-                                          "snapshots": len(b.snapshot_strains)
-                                          - len(recorder.pending), "first": first,
+                    run.checkpoint(ckpt, {"samples": samples, "last_sample": last_sample,
+                                          "next_sample": next_sample,
+                                          "snapshots": recorder.snapshots_written,
+                                          "snapshot_strain": recorder.snapshot_strain,
+                                          "first": first,
                                           "confining": confining.state()})
                 run.stepper.timer.total += time.perf_counter() - tick
             recorder.close()

@@ -193,9 +193,11 @@ def test_killed_and_restarted_coupled_run_matches_the_uninterrupted_one(prepared
 
 
 def test_a_restart_with_a_smaller_final_strain_stops_there(prepared, tmp_path):
-    """Killed at its first checkpoint (strain ~5e-5, its next sample at 5e-4), continued
-    with axial_strain_final = 3e-4: it ends 0-1 LBM step past 3e-4, not at the sample the
-    checkpoint expected next."""
+    """Killed at its first checkpoint (strain ~5e-5, its next sample at 5e-4, its snapshot
+    at 0 written), continued with axial_strain_final = 3e-4 and snapshot_strains = [2e-4]:
+    it ends 0-1 LBM step past 3e-4, not at the sample the checkpoint expected next, and
+    takes the new snapshot (the snapshots still to come are chosen by strain, not by
+    their count)."""
     from tests.coupler.coupled_cli import kill_after_first_checkpoint, run_biaxial
 
     base = prepared[0]
@@ -203,13 +205,16 @@ def test_a_restart_with_a_smaller_final_strain_stops_there(prepared, tmp_path):
     copy_specimen(base, config)
     kill_after_first_checkpoint(config, tmp_path / "killed.toml", ranks=1)
     shorter = coupled_config(base, run={"output_dir": str(tmp_path)},
-                             biaxial={"axial_strain_final": 3e-4})
+                             biaxial={"axial_strain_final": 3e-4, "snapshot_strains": [2e-4]})
     summary = run_biaxial(shorter, tmp_path / "shorter.toml", 1, "--restart")
     with h5py.File(summary["output"], "r") as h5:
         step = (2.0 * h5.attrs["platen_velocity"] * h5.attrs["lbm_dt"]
                 / h5["timeseries"]["height"][0])
         assert h5["timeseries"]["axial_strain"][-1] == summary["axial_strain"]
+        snapshots = [h5["snapshots"][n].attrs["axial_strain"] for n in sorted(h5["snapshots"])]
+        assert len(h5["fluid"]) == len(snapshots) == 2
     assert 0.0 <= summary["axial_strain"] - 3e-4 < 1.001 * step
+    assert snapshots[0] == 0.0 and 0.0 <= snapshots[1] - 2e-4 < 1.001 * step
 
 
 def test_a_dx_given_to_eight_digits_opens_the_prepared_slab(prepared):
