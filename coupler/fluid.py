@@ -188,8 +188,9 @@ def check_parameters(
         # A warning, not an error: Table 1 itself (0.71 um, dx = 0.123 um) has 5.77.
         notes.append(
             f"[fluid] dx = {config.fluid.dx:.4e}: {cells:.2f} cells per smallest diameter, "
-            f"fewer than {MIN_CELLS_PER_DIAMETER:g}; drag is under-resolved (6 cells per "
-            f"diameter: 6-14% low, docs/lbm.md); dx <= "
+            f"fewer than {MIN_CELLS_PER_DIAMETER:g}; drag is under-resolved and falls with "
+            f"tau (this run: {tau:.3f}): at 6 cells per diameter, solid fraction 0.125, "
+            "it was 6.5% low at tau 0.6, 29% at tau 1, 49% at tau 1.5 (docs/lbm.md); dx <= "
             f"{config.specimen.min_diameter / MIN_CELLS_PER_DIAMETER:.4e} m gives 6"
         )
     remap = config.coupling.remap_distance

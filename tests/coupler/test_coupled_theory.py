@@ -100,3 +100,17 @@ def test_a_remap_distance_beyond_the_measured_ones_is_warned_about(distance, war
     config = config_from_dict({"coupling": {"remap_distance": distance}})
     notes = check_parameters(config, fluid_units(config), config.timestep, 1e-6)
     assert any("[coupling] remap_distance" in n for n in notes) == warned
+
+
+@pytest.mark.parametrize("tau", [0.6, 1.5])
+def test_the_under_resolution_warning_names_the_runs_tau(tau):
+    """Table 1's dx gives 5.77 cells per smallest diameter: ``check_parameters`` warns that
+    the drag is under-resolved and names this run's tau, on which that error depends
+    (6.5% low at tau 0.6, 49% at tau 1.5, docs/lbm.md)."""
+    from coupler.config import config_from_dict
+    from coupler.fluid import check_parameters, fluid_units
+
+    config = config_from_dict({"fluid": {"tau": tau}})
+    notes = check_parameters(config, fluid_units(config), config.timestep, 1e-6)
+    (note,) = [n for n in notes if "cells per smallest diameter" in n]
+    assert f"this run: {tau:.3f}" in note
