@@ -42,10 +42,10 @@ def run_drag(reduced=False, solid_fraction=0.125, cells_per_diameter=None, tau=0
     ``MAX_BOX_CELLS`` cells a side (ValueError naming the option before anything is built; a box too
     small for its sphere is refused by the solver).
 
-    The PSM drag depends strongly on tau (partially covered cells are more permeable at
-    larger tau, Eq. 22): measured at phi = 0.125, 6 cells per diameter, K is 6.5% low at
-    tau 0.6, 29% low at tau 1.0 and 49% low at tau 1.5 (TRT does not remove this); hence
-    tau = 0.6 here.
+    The PSM drag depends strongly on tau (the solid collision's no-slip sits deeper at larger
+    tau, with Eq. 22's weighting or without it, docs/lbm.md): measured at phi = 0.125, 6
+    cells per diameter, K is 6.5% low at tau 0.6, 29% low at tau 1.0 and 49% low at tau 1.5
+    (TRT does not remove this); hence tau = 0.6 here.
     """
     reduced = reduced_from_env(reduced)
     if cells_per_diameter is None:
