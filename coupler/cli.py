@@ -12,6 +12,7 @@ import json
 import math
 import numbers
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -287,9 +288,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Run one subcommand. Errors the user can fix (configuration, a missing prepared
     specimen, an unstable run) end with their message and a non-zero status; the run's
-    files written so far stay in its output directory."""
+    files written so far stay in its output directory. A coupled run stopped by SIGINT or
+    SIGTERM writes a checkpoint first and ends with 128 + the signal's number
+    (:mod:`coupler.interrupt`). On several MPI ranks any error ends every rank."""
     from coupler.config import ConfigError
     from coupler.coupling import CoupledInstability
+    from coupler.interrupt import RunInterrupted
     from coupler.output import ResultFileError
     from coupler.threading_layer import prefer_openmp
     from lbm.errors import LatticeInstability
@@ -309,14 +313,42 @@ def main(argv: list[str] | None = None) -> int:
               "the same files); run it without mpirun. What runs in parallel: docs/cluster.md",
               file=sys.stderr)
         return 2
+    if ranks > 1:
+        sys.excepthook = _abort_after_traceback
     try:
         return args.func(args)
+    except RunInterrupted as err:   # raised on every rank at the same step
+        if _rank() == "0":
+            print(f"demlbm {args.command}: {err}", file=sys.stderr)
+        return 128 + err.signum
     except (ConfigError, FileNotFoundError, ResultFileError) as err:
         print(f"demlbm {args.command}: {err}", file=sys.stderr)
-        return 2
+        code = 2
     except (LatticeInstability, CoupledInstability) as err:
         print(f"demlbm {args.command}: run stopped, unstable: {err}", file=sys.stderr)
-        return 3
+        code = 3
+    except KeyboardInterrupt:
+        print(f"demlbm {args.command}: interrupted", file=sys.stderr)
+        code = 128 + signal.SIGINT
+    if ranks > 1:
+        _abort_all_ranks(code)
+    return code
+
+
+def _abort_all_ranks(code: int) -> None:
+    """End every MPI rank: an error may stop one rank alone (rank 0's file I/O), and the
+    others would wait for it in their next collective call for ever."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    from mpi4py import MPI
+
+    MPI.COMM_WORLD.Abort(code)
+
+
+def _abort_after_traceback(kind, value, traceback) -> None:
+    """``sys.excepthook`` on several MPI ranks: the traceback, then :func:`_abort_all_ranks`."""
+    sys.__excepthook__(kind, value, traceback)
+    _abort_all_ranks(1)
 
 
 if __name__ == "__main__":

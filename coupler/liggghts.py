@@ -201,7 +201,11 @@ def load_library() -> ctypes.CDLL:
 # --------------------------------------------------------------------------- error reporter
 
 _REPORTER_SOURCE = r"""
-import sys
+import signal, sys
+# a batch system's SIGTERM, or Ctrl-C, reaches the whole process group: the run stops on
+# it in order (coupler.interrupt), and this process must live on to hear how it ended
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+signal.signal(signal.SIGTERM, signal.SIG_IGN)
 fd, log, screen = int(sys.argv[1]), sys.argv[2], sys.argv[3]
 data = b""
 while True:
@@ -236,7 +240,8 @@ class _ErrorReporter:
     clean close (or a normal interpreter exit) writes ``closed``; any other end
     of this process (LIGGGHTS' ``exit(1)``, ``MPI_Abort``, a crash) leaves the
     pipe silent at EOF, and the reporter prints the log's ``ERROR`` lines and
-    the log path to the inherited stderr.
+    the log path to the inherited stderr. It ignores SIGINT and SIGTERM, which
+    a terminal or a batch system sends to the whole process group.
     """
 
     def __init__(self, log_path: Path, screen_path: Path):

@@ -273,10 +273,20 @@ def reopen_result(path: Path, rows: int, snapshots: int) -> ResultFile:
     """Open an existing result file to continue it: the time series are cut back to their
     first ``rows`` samples, and the particle snapshots and fluid fields to their first
     ``snapshots`` (those a checkpoint knows about), so that what a killed run wrote after
-    its last checkpoint is written once again, not twice."""
+    its last checkpoint is written once again, not twice. ResultFileError when the file
+    holds fewer than ``rows`` samples: it was written again since the checkpoint (a new run
+    started over it), so the samples in between are gone."""
     h5 = h5py.File(path, "a")
-    for ds in h5.require_group("timeseries").values():
-        ds.resize((min(rows, len(ds)),))
+    series = h5.require_group("timeseries")
+    held = min((len(ds) for ds in series.values()), default=0)
+    if held < rows:
+        h5.close()
+        raise ResultFileError(f"{path} holds {held} samples, its checkpoint expects {rows}: "
+                              "the file was written again after the checkpoint, and a "
+                              "restart would leave a gap; run without --restart to start "
+                              "again")
+    for ds in series.values():
+        ds.resize((rows,))
     for group in (h5.require_group("snapshots"), h5.require_group("fluid")):
         for name in [n for n in group if int(n) >= snapshots]:
             del group[name]

@@ -17,6 +17,8 @@ the fluid columns and ``/fluid/<nnn>`` mid-plane fields); checkpoints every
 from __future__ import annotations
 
 import math
+import shutil
+import signal
 import sys
 import time
 from dataclasses import dataclass, field
@@ -27,11 +29,12 @@ import numpy as np
 
 from coupler.biaxial import STRAIN_TOLERANCE, Recorder, next_sample_strain, sample_strains
 from coupler.bvalue import RESULT_FILE as BVALUE_FILE
-from coupler.checkpoint import checkpoint_dir
+from coupler.checkpoint import STATE_FILE, checkpoint_dir
 from coupler.config import Config, ConfigError
-from coupler.coupled_run import CoupledRun, open_coupled_run
+from coupler.coupled_run import CoupledRun, open_coupled_run, world_comm
 from coupler.coupling import CoupledInstability
 from coupler.fluid import fluid_units
+from coupler.interrupt import RunInterrupted, StopRequests
 from coupler.output import (
     COUPLED_SECTIONS,
     DiscardedResult,
@@ -129,7 +132,11 @@ def _check_restart(out: Path, config: Config) -> None:
     missing (its settings could not be checked), or the run finished (``out`` has its
     summary)."""
     if not out.is_file():
-        raise ConfigError(f"--restart: there is no result file {out} to continue; run "
+        others = sorted(p.name for p in out.parent.glob("biaxial_coupled_*.h5"))
+        held = (f" ({out.parent} holds {', '.join(others)}: the compressibility in the name "
+                "follows from [fluid] tau or compressibility, so a run continues only with "
+                "the fluid settings it was started with)") if others else ""
+        raise ConfigError(f"--restart: there is no result file {out} to continue{held}; run "
                           "without --restart to start the run")
     with h5py.File(out, "r") as h5:
         stored = str(h5.attrs.get("config", ""))
@@ -146,6 +153,22 @@ def _check_restart(out: Path, config: Config) -> None:
             "them to continue it, or run without --restart to start again")
 
 
+def _check_new_run(out: Path, ckpt: Path) -> None:
+    """ConfigError when ``out`` is an unfinished run that its checkpoint ``ckpt`` can
+    continue: a new run would overwrite the samples it wrote (a batch script that lacks
+    ``--restart`` would lose them on every requeue). A checkpoint without such a result file
+    cannot be continued; the new run removes it."""
+    if not ((ckpt / STATE_FILE).is_file() and out.is_file()):
+        return
+    with h5py.File(out, "r") as h5:
+        finished = "summary" in h5
+        samples = len(h5["timeseries/axial_strain"]) if "timeseries/axial_strain" in h5 else 0
+    if not finished:
+        raise ConfigError(f"{out} is an unfinished run ({samples} samples) with a checkpoint "
+                          f"in {ckpt}: continue it with --restart, or remove {ckpt} to run it "
+                          "again from the start")
+
+
 def run_undrained_biaxial(config: Config, restart: bool = False,
                           compressibility: float | None = None) -> dict:
     """Run (or continue, ``restart``) the coupled undrained biaxial test; return the summary.
@@ -158,6 +181,8 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
     ckpt = checkpoint_dir(out)
     if restart:
         _check_restart(out, config)
+    else:
+        _check_new_run(out, ckpt)
     packing, _, specimen_attrs = load_specimen(config)
     sigma_c = float(specimen_attrs["confining_stress"])
     b = config.biaxial
@@ -166,6 +191,8 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
         config, out.with_suffix(".log"), compressibility=compressibility,
         axial_strain=b.axial_strain_final, max_solid_speed=2.0 * v_n,
         checkpoint=ckpt if restart else None)
+    comm = world_comm()
+    ranks = 1 if comm is None else comm.Get_size()
     with run:
         platens = run.platens
         if not restart:
@@ -180,7 +207,7 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
             h5 = reopen_result(out, rows=progress["samples"], snapshots=progress["snapshots"])
         else:
             h5 = ResultFile(out, "biaxial", config, mode="coupled")
-        with h5:
+        with h5, StopRequests(comm) as stop:
             if not restart:
                 h5.set_attrs(platen_velocity=v_n, lbm_dt=run.plan.lbm_dt, dem_dt=run.plan.dem_dt,
                              tau=run.units.tau, beta=beta, confining_stress=sigma_c,
@@ -190,6 +217,13 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
             vtk_dir = out.parent / f"vtk_coupled_{beta:.3g}" if writer else None
             if writer and not restart:
                 clear_snapshots(vtk_dir)
+                if ckpt.exists():   # stale: _check_new_run let it go
+                    shutil.rmtree(ckpt)
+            if writer and restart and progress.get("ranks", ranks) != ranks:
+                print(f"warning: the checkpoint was written on {progress['ranks']} MPI "
+                      f"rank(s), the run continues on {ranks}: the reductions change order, "
+                      "so it departs from an uninterrupted run as a serial run does from a "
+                      "parallel one (1e-3 of p', docs/cluster.md)", file=sys.stderr)
             recorder = Recorder(run.dem, h5, vtk_dir, b.axial_strain_final)
             recorder.width0, recorder.height0, recorder.area0 = (platens.width0, platens.height0,
                                                                  platens.area0)
@@ -231,13 +265,22 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
                         break
                 run.step()
                 confining.add(platens)
-                if run.solver.step_count % config.coupling.checkpoint_interval == 0:
+                signum = stop.pending()
+                if signum or run.solver.step_count % config.coupling.checkpoint_interval == 0:
                     run.checkpoint(ckpt, {"samples": samples, "last_sample": last_sample,
                                           "next_sample": next_sample,
                                           "snapshots": recorder.snapshots_written,
                                           "snapshot_strain": recorder.snapshot_strain,
-                                          "first": first,
+                                          "first": first, "ranks": ranks,
                                           "confining": confining.state()})
+                if signum:
+                    recorder.bar.close()
+                    raise RunInterrupted(
+                        f"stopped by {signal.Signals(signum).name} at LBM step "
+                        f"{run.solver.step_count} (axial strain "
+                        f"{recorder.strain()['axial']:.4g}, {samples} samples written), "
+                        f"checkpoint written to {ckpt}: run the same command with --restart "
+                        "to continue", signum)
                 run.stepper.timer.total += time.perf_counter() - tick
             recorder.close()
             last = recorder.last
@@ -252,6 +295,8 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
             h5.write_walls(NAMES, list(platens.walls))
             h5.write_summary(summary)
     if writer:
+        if ckpt.exists():   # finished: nothing to continue, and it holds a whole lattice
+            shutil.rmtree(ckpt)
         summary["figures"] = [str(p) for p in plot_result(out)]
     return summary
 

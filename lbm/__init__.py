@@ -13,8 +13,9 @@ import os
 from pathlib import Path
 
 _HERE = Path(__file__).resolve().parent
-#: packages whose sources name the cache directory (``coupler`` imports ``lbm`` first)
-_SOURCE_ROOTS = (_HERE, _HERE.parent / "coupler")
+#: packages whose sources name the cache directory: only ``lbm``, which holds every
+#: numba-compiled function (``coupler`` has none: an edit there keeps the compiled kernels)
+_SOURCE_ROOTS = (_HERE,)
 
 
 def source_hash(roots) -> str:

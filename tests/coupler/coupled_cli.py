@@ -1,6 +1,6 @@
 """Coupled runs through the command line, as a user runs them: ``demlbm biaxial CONFIG
---mode coupled`` on 1 rank or under ``mpirun -np N``, and a run killed (SIGKILL) as soon as
-its first checkpoint is complete.  Shared by the restart and the MPI tests."""
+--mode coupled`` on 1 rank or under ``mpirun -np N``, and a run killed (SIGKILL, or another
+signal) as soon as its first checkpoint is complete.  Shared by the restart and the MPI tests."""
 
 from __future__ import annotations
 
@@ -38,23 +38,28 @@ def run_biaxial(config, toml, ranks: int, *options) -> dict:
     return json.loads(proc.stdout)
 
 
-def kill_after_first_checkpoint(config, toml, ranks: int) -> None:
-    """Start the run of ``config`` and kill it (SIGKILL to its process group) as soon as its
-    first checkpoint is complete (the state file is renamed into place last)."""
+def kill_after_first_checkpoint(config, toml, ranks: int,
+                                sig: int = signal.SIGKILL) -> tuple[int, str]:
+    """Start the run of ``config`` and send it ``sig`` (to its process group; SIGKILL by
+    default) as soon as its first checkpoint is complete (the state file is renamed into
+    place last); its exit status and standard error once it has ended."""
     from coupler.checkpoint import STATE_FILE, checkpoint_dir
     from coupler.undrained import result_path
 
     state = checkpoint_dir(result_path(config, config.fluid.compressibility))
     cmd, env = biaxial_command(config, toml, ranks)
-    proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
-    deadline = time.monotonic() + 900
-    while not (state / STATE_FILE).is_file():
-        assert proc.poll() is None, "the run ended before its first checkpoint"
-        assert time.monotonic() < deadline, "no checkpoint within 900 s"
-        time.sleep(0.02)
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
+    with open(toml.with_suffix(".stderr"), "w+") as err:
+        proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                                stderr=err, start_new_session=True)
+        deadline = time.monotonic() + 900
+        while not (state / STATE_FILE).is_file():
+            assert proc.poll() is None, "the run ended before its first checkpoint"
+            assert time.monotonic() < deadline, "no checkpoint within 900 s"
+            time.sleep(0.02)
+        os.killpg(proc.pid, sig)
+        proc.wait(timeout=300)
+        err.seek(0)
+        return proc.returncode, err.read()
 
 
 def check_kill_and_restart(base, tmp_path, ranks: int) -> None:

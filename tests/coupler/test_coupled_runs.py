@@ -217,6 +217,47 @@ def test_a_restart_with_a_smaller_final_strain_stops_there(prepared, tmp_path):
     assert snapshots[0] == 0.0 and 0.0 <= snapshots[1] - 2e-4 < 1.001 * step
 
 
+def test_a_run_stopped_by_sigterm_checkpoints_refuses_a_new_start_and_continues(prepared,
+                                                                                tmp_path):
+    """SIGTERM (a batch system's stop) after the first checkpoint: the run writes a
+    checkpoint at the step it stopped at, says how to continue and exits with 128 + 15.
+    The same command without ``--restart`` is refused (it would overwrite the samples
+    written); with ``--restart`` the run ends with every sample of its schedule once, in
+    order, and leaves no checkpoint behind."""
+    import re
+    import signal
+    import subprocess
+
+    from coupler.checkpoint import checkpoint_dir, read_checkpoint
+    from lbm.launch import ROOT
+    from tests.coupler.coupled_cli import biaxial_command, kill_after_first_checkpoint, run_biaxial
+
+    base = prepared[0]
+    config = coupled_config(base, run={"output_dir": str(tmp_path)})
+    copy_specimen(base, config)
+    toml = tmp_path / "run.toml"
+    code, err = kill_after_first_checkpoint(config, toml, 1, signal.SIGTERM)
+    assert code == 128 + signal.SIGTERM, err[-2000:]
+    stopped = re.search(r"stopped by SIGTERM at LBM step (\d+) .*--restart", err)
+    assert stopped, err[-2000:]
+    output = tmp_path / "biaxial_coupled_2.4e-05.h5"
+    *_, dem_file = read_checkpoint(checkpoint_dir(output))
+    assert dem_file.name == f"dem.{stopped.group(1)}.restart"
+    assert int(stopped.group(1)) >= 100
+
+    cmd, env = biaxial_command(config, toml, 1)
+    again = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 2 and "is an unfinished run" in again.stderr, again.stderr[-2000:]
+
+    summary = run_biaxial(config, toml, 1, "--restart")
+    strains = sample_strains(config.biaxial.sample_strain, config.biaxial.axial_strain_final,
+                             config.biaxial.snapshot_strains)
+    with h5py.File(summary["output"], "r") as h5:
+        written = h5["timeseries"]["axial_strain"][...]
+    assert len(written) == len(strains) and np.all(np.diff(written) > 0)
+    assert not checkpoint_dir(output).exists()
+
+
 def test_a_dx_given_to_eight_digits_opens_the_prepared_slab(prepared):
     """The slab's cells from a dx rounded to 8 digits: the configuration's slab 5e-9 thicker
     than the prepared one (which a tolerance of 1e-9 refused) opens, as a whole number of

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from coupler.config import config_from_dict
-from coupler.output import ResultFile, read_result, reopen_result
+from coupler.output import ResultFile, ResultFileError, read_result, reopen_result
 from coupler.vtk import write_particles_vtk
 
 
@@ -53,6 +53,17 @@ def test_reopened_file_continues_after_the_checkpointed_rows_and_snapshots(tmp_p
         for group in ("snapshots", "fluid"):
             assert [h5[group][n].attrs["axial_strain"] for n in sorted(h5[group])] == [
                 0.0, 0.01, 0.02]
+
+
+def test_a_file_written_again_since_its_checkpoint_is_not_continued(tmp_path):
+    # a new run started over a killed one: 1 sample left where the checkpoint knew of 3;
+    # continuing would leave a gap in the time series, so it is refused, the file untouched
+    path = tmp_path / "r.h5"
+    with ResultFile(path, "biaxial", config_from_dict({}), mode="coupled") as h5:
+        h5.append({"time": 0.0})
+    with pytest.raises(ResultFileError, match="holds 1 samples, its checkpoint expects 3"):
+        reopen_result(path, rows=3, snapshots=0)
+    np.testing.assert_array_equal(read_result(path).timeseries["time"], [0.0])
 
 
 def test_vtk_file_lists_every_particle_with_its_data(tmp_path):

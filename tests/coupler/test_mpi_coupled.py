@@ -60,3 +60,31 @@ def test_two_rank_restart_matches_the_uninterrupted_two_rank_run(prepared, tmp_p
     restart's 1e-6 on p' and the pore pressure, not yet explained. Bound: 1e-3 relative,
     the serial restart test's."""
     check_kill_and_restart(prepared[0], tmp_path, ranks=2)
+
+
+def test_an_error_on_rank_0_alone_ends_both_ranks(prepared, tmp_path):
+    """Rank 0 alone writes the result file; when it cannot (here another process holds the
+    file open, so HDF5 cannot lock it) its error must end rank 1 too, which would otherwise
+    wait in its next collective call for ever (it did, until a 120 s timeout, before
+    ``coupler.cli`` aborted every rank). Measured: both ranks gone 4 s after the start."""
+    import subprocess
+    import time
+
+    import h5py
+
+    from coupler.undrained import result_path
+    from lbm.launch import ROOT
+    from tests.coupler.coupled_cli import biaxial_command
+
+    config = coupled_config(prepared[0], run={"output_dir": str(tmp_path)})
+    copy_specimen(prepared[0], config)
+    out = result_path(config, config.fluid.compressibility)
+    h5py.File(out, "w").close()
+    cmd, env = biaxial_command(config, tmp_path / "locked.toml", 2)
+    with h5py.File(out, "r"):
+        start = time.monotonic()
+        proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True,
+                              timeout=600)
+    assert proc.returncode != 0
+    assert "unable to lock file" in proc.stderr, proc.stderr[-2000:]
+    assert time.monotonic() - start < 300

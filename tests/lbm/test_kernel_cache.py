@@ -42,6 +42,15 @@ def test_base_directory_from_the_environment(tmp_path, monkeypatch):
     assert lbm.kernel_cache_dir().parent == tmp_path / "xdg" / "demlbm"
 
 
+def test_every_compiled_function_is_in_the_hashed_sources():
+    """The cache directory is named after ``lbm``'s sources only, so no other package of
+    demlbm may hold numba code (its edits would leave stale kernels in the cache)."""
+    coupler = Path(lbm.__file__).resolve().parent.parent / "coupler"
+    for path in sorted(coupler.rglob("*.py")):
+        text = path.read_text()
+        assert not any(word in text for word in ("@njit", "@jit", "from numba import")), path
+
+
 def test_kernels_are_cached_in_the_directory_of_these_sources():
     here = Path(config.CACHE_DIR)
     assert here.name == f"kernels-{lbm.source_hash(lbm._SOURCE_ROOTS)}"
