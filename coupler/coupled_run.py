@@ -101,10 +101,13 @@ class CoupledRun:
                                                             control_interval=held))
 
     def fluid_row(self) -> dict[str, float]:
-        """Time-series columns of the fluid: mean pore pressure (Pa), fluid mass inside the
-        platens (lattice units) and its change relative to the start of the run."""
+        """Time-series columns of the fluid: mean pore pressure (Pa), the mean pressure of the
+        lattice fluid inside the particles (Pa, ``pressure_in_particles``), fluid mass inside
+        the platens (lattice units) and its change relative to the start of the run."""
         mass = self.solver.fluid_mass_lu()
-        return {"pore_pressure": self.solver.mean_pressure_si(), "fluid_mass_lu": mass,
+        return {"pore_pressure": self.solver.mean_pressure_si(),
+                "pressure_in_particles": self.solver.mean_pressure_si(inside_particles=True),
+                "fluid_mass_lu": mass,
                 "fluid_mass_change_rel": mass / self.mass0 - 1.0,
                 "lbm_step": float(self.solver.step_count)}
 

@@ -286,6 +286,7 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
             last = recorder.last
             if writer:
                 warn_nonuniform_pore_pressure(last, float(config.specimen.confining_stress))
+                warn_fluid_in_particles(last, float(config.specimen.confining_stress))
                 warn_confining_stress(confining.worst)
             summary = _summary(config, run, first, last, beta, specimen_attrs,
                                time.perf_counter() - wall_start, out)
@@ -314,6 +315,7 @@ def _summary(config, run, first, last, beta, specimen_attrs, wall_clock, out) ->
         "B": measured_b(config, beta, str(specimen_attrs["created"])),
         "pore_pressure_initial": first["pore_pressure"],
         "pore_pressure_final": last["pore_pressure"],
+        "pressure_in_particles_final": last["pressure_in_particles"],
         "pore_pressure_axial_minus_lateral": (last["pore_pressure_axial"]
                                               - last["pore_pressure_lateral"]),
         "fluid_mass_change_rel": last["fluid_mass_change_rel"],
@@ -340,6 +342,23 @@ def warn_nonuniform_pore_pressure(row: dict, confining_stress: float) -> None:
               "seepage forces add to q (the gap falls about as I^0.7, docs/status.md); "
               "lower [biaxial] inertial_number / platen_velocity",
               file=sys.stderr)
+
+
+def warn_fluid_in_particles(row: dict, confining_stress: float) -> None:
+    """Warn when the lattice fluid inside the particles ends more than sigma_c from the pore
+    pressure. The PSM keeps compressible fluid in every cell (Eq. 22 drives it at the solid
+    velocity, not its density), and contacts squeeze it; with the fluid mass between the
+    platens kept, its compression takes up part of the undrained volume constraint, so the
+    specimen's area changes by more than the pore fluid's compressibility allows
+    (measured: docs/status.md)."""
+    gap = row["pressure_in_particles"] - row["pore_pressure"]
+    if abs(gap) > confining_stress:
+        print(f"warning: the lattice fluid inside the particles is at "
+              f"{row['pressure_in_particles']:.3g} Pa, the pore fluid at "
+              f"{row['pore_pressure']:.3g} Pa ({gap / confining_stress:.2f} sigma_c apart): "
+              "the partially saturated cells keep compressible fluid inside the particles, "
+              "which takes up part of the undrained volume constraint (area change "
+              f"{row['area_change_rel']:.2e}; docs/status.md)", file=sys.stderr)
 
 
 @dataclass

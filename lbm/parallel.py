@@ -628,14 +628,16 @@ class ParallelFluid(PlatenMotion):
         s = self.fluid_cells()
         return self._allreduce((rho[s][..., None] * u[s]).sum(axis=(0, 1, 2)))
 
-    def mean_pressure_si(self):
-        """Mean pore pressure between the platens, Pa, weighted by the fluid fraction as in
+    def mean_pressure_si(self, inside_particles=False):
+        """Mean pore pressure between the platens, Pa, weighted by the fluid fraction (or,
+        ``inside_particles``, by the covering fraction) as in
         :meth:`lbm.solver.FluidSolver.mean_pressure_si` (collective)."""
         s = self.fluid_cells()
         rho = moments(self._populations(), self._body_force)[0][s]
-        phi = 1.0 - self._eps[(slice(None),) + s].astype(np.float64).sum(axis=0)
-        num, den = self._allreduce([((rho - 1.0) * phi).sum(), phi.sum()])
-        return float(self.units.pressure_to_si(CS2 * num / den))
+        eps = self._eps[(slice(None),) + s].astype(np.float64).sum(axis=0)
+        weight = eps if inside_particles else 1.0 - eps
+        num, den = self._allreduce([((rho - 1.0) * weight).sum(), weight.sum()])
+        return float(self.units.pressure_to_si(CS2 * num / den) if den > 0.0 else 0.0)
 
     def gather(self, local, root=0):
         """Assemble a global ``(..., nz, ny, nx)`` array on ``root`` from each rank's owned part

@@ -387,15 +387,21 @@ class FluidSolver(PlatenMotion):
         s = self.fluid_cells()
         return (rho[s][..., None] * u[s]).sum(axis=(0, 1, 2))
 
-    def mean_pressure_si(self):
+    def mean_pressure_si(self, inside_particles=False):
         """Mean pore pressure inside the platens relative to the reference, Pa.
 
-        Cells are weighted by their fluid fraction ``1 - eps_1 - eps_2``.
+        Cells are weighted by their fluid fraction ``1 - eps_1 - eps_2``; with
+        ``inside_particles``, by their covering fraction ``eps_1 + eps_2`` instead: the
+        pressure of the lattice fluid the PSM keeps inside the particles (Eq. 22 drives it at
+        the solid velocity, but its density is free), 0 when no cell is covered.
         """
         s = self.fluid_cells()
         rho = self.density_lu()[s]
-        phi = 1.0 - self._eps[(slice(None),) + s].astype(np.float64).sum(axis=0)
-        return float(self.units.pressure_to_si(CS2 * ((rho - 1.0) * phi).sum() / phi.sum()))
+        eps = self._eps[(slice(None),) + s].astype(np.float64).sum(axis=0)
+        weight = eps if inside_particles else 1.0 - eps
+        total = weight.sum()
+        return float(self.units.pressure_to_si(CS2 * ((rho - 1.0) * weight).sum() / total)
+                     if total > 0.0 else 0.0)
 
     def solid_fraction(self):
         """(nz, ny, nx) total particle covering fraction of each cell."""

@@ -7,6 +7,8 @@ percent of axial strain for the undrained test; what is checked does not depend 
 
 from __future__ import annotations
 
+import math
+
 import h5py
 import numpy as np
 import pytest
@@ -86,8 +88,10 @@ def test_undrained_biaxial_conserves_fluid_mass_and_raises_pore_pressure(prepare
     for key in ("mode", "particles", "porosity", "area_change_rel", "p_final", "q_final",
                 "stress_agreement_rel", "inertial_number", "wall_clock_s", "output", "beta",
                 "B", "pore_pressure_initial", "pore_pressure_final", "lbm_steps",
-                "step_time_split", "confining_stress_error_max"):
+                "step_time_split", "confining_stress_error_max",
+                "pressure_in_particles_final"):
         assert key in s
+    assert math.isfinite(s["pressure_in_particles_final"])
     # the side pair's interval means stay within half of sigma_c of their target at
     # I = 1e-2 (measured 0.30; 0.28 before the moving-wall term's split of
     # lbm.walls.wall_normal_velocities, 0.35 without the loading ramp)

@@ -40,6 +40,31 @@ def test_solver_outputs_have_documented_shapes_and_si_units():
     assert set(s.time_split) == {"kernel", "mapping", "forces"}
 
 
+def test_pore_pressure_and_the_pressure_inside_particles_weigh_cells_apart():
+    """Density 1 + a (1 - eps) + b eps in every cell (a in the pores, b inside the sphere):
+    weighted by 1 - eps the mean is a + (b - a) sum(eps (1 - eps)) / sum(1 - eps), weighted
+    by eps it is a + (b - a) sum(eps^2) / sum(eps); both to 1e-9."""
+    s = _solver()
+    eps = s.solid_fraction()
+    a, b = 2e-4, 7e-4
+    s.set_equilibrium(1.0 + a * (1.0 - eps) + b * eps, np.zeros(3))
+    inside = s.fluid_cells()
+    e = eps[inside]
+    pore = a + (b - a) * (e * (1 - e)).sum() / (1 - e).sum()
+    solid = a + (b - a) * (e * e).sum() / e.sum()
+    to_pa = UNITS.pressure_to_si(1.0 / 3.0)
+    assert s.mean_pressure_si() == pytest.approx(pore * to_pa, rel=1e-9)
+    assert s.mean_pressure_si(inside_particles=True) == pytest.approx(solid * to_pa, rel=1e-9)
+    assert (e > 0.99).any() and (e < 0.01).any()
+
+
+def test_no_covered_cell_gives_zero_pressure_inside_particles():
+    s = FluidSolver((8, 8, 4), UNITS)
+    s.set_equilibrium(1.0 + 1e-4, np.zeros(3))
+    assert s.mean_pressure_si(inside_particles=True) == 0.0
+    assert s.mean_pressure_si() == pytest.approx(UNITS.pressure_to_si(1e-4 / 3.0), rel=1e-9)
+
+
 @pytest.mark.parametrize("precision", ["fp64", "fp32"])
 def test_checkpoint_restart_continues_bit_identically(precision):
     a = _solver(precision)
