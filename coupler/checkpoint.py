@@ -33,6 +33,12 @@ import numpy as np
 from coupler.platens import NAMES, Platens
 
 STATE_FILE = "state.h5"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that cannot be continued (incomplete, or from an older demlbm); the
+    message names the fix."""
+
 _PLATEN_FIELDS = ("position", "speed", "target_stress", "external_force", "force", "integral",
                   "target_speed", "ramp_start", "ramp_time")
 
@@ -90,14 +96,14 @@ def read_checkpoint(directory: Path) -> tuple[dict, dict, dict, Path]:
         platen_attrs = dict(h5["platens"].attrs)
         progress = json.loads(h5["progress"].attrs["json"])
         if "dem_file" not in progress or "arrays" not in h5:
-            raise ValueError(f"the checkpoint in {directory} was written by an older demlbm; "
-                             "run again without --restart")
+            raise CheckpointError(f"the checkpoint in {directory} was written by an older "
+                                  f"demlbm; remove {directory} and run without --restart")
         progress["arrays"] = {k: np.array(v) for k, v in h5["arrays"].items()}
     dem_file = directory / progress["dem_file"]
     if not dem_file.is_file():
-        raise FileNotFoundError(f"the checkpoint in {directory} lacks its LIGGGHTS file "
-                                f"{dem_file.name}; run without --restart to start from the "
-                                "prepared specimen")
+        raise CheckpointError(f"the checkpoint in {directory} lacks its LIGGGHTS file "
+                              f"{dem_file.name}; remove {directory} and run without --restart "
+                              "to start from the prepared specimen")
     return lattice, platen_attrs, progress, dem_file
 
 
@@ -106,8 +112,9 @@ def restore_platens(platens: Platens, attrs: dict) -> None:
     the walls are re-created at them; speeds, modes and targets come from here)."""
     missing = [f"{n}_{k}" for n in NAMES for k in _PLATEN_FIELDS if f"{n}_{k}" not in attrs]
     if missing:
-        raise ValueError(f"the checkpoint lacks the platen state {', '.join(missing[:3])} ...: "
-                         "it was written by an older demlbm; run again without --restart")
+        raise CheckpointError(f"the checkpoint lacks the platen state "
+                              f"{', '.join(missing[:3])} ...: it was written by an older "
+                              "demlbm; remove it and run again without --restart")
     for name in NAMES:
         p = platens.platens[name]
         for k in _PLATEN_FIELDS:

@@ -288,9 +288,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     """Run one subcommand. Errors the user can fix (configuration, a missing prepared
     specimen, an unstable run) end with their message and a non-zero status; the run's
-    files written so far stay in its output directory. A coupled run stopped by SIGINT or
-    SIGTERM writes a checkpoint first and ends with 128 + the signal's number
+    files written so far stay in its output directory. A coupled run stopped by SIGINT,
+    SIGTERM or SIGUSR1 writes a checkpoint first and ends with 128 + the signal's number
     (:mod:`coupler.interrupt`). On several MPI ranks any error ends every rank."""
+    from coupler.checkpoint import CheckpointError
     from coupler.config import ConfigError
     from coupler.coupling import CoupledInstability
     from coupler.interrupt import RunInterrupted
@@ -321,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
         if _rank() == "0":
             print(f"demlbm {args.command}: {err}", file=sys.stderr)
         return 128 + err.signum
-    except (ConfigError, FileNotFoundError, ResultFileError) as err:
+    except (ConfigError, FileNotFoundError, ResultFileError, CheckpointError) as err:
         print(f"demlbm {args.command}: {err}", file=sys.stderr)
         code = 2
     except (LatticeInstability, CoupledInstability) as err:

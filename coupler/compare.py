@@ -3,7 +3,8 @@
 ``run_comparison`` runs the DEM-CV reference and the undrained DEM-LBM test at each
 compressibility (a result file already there is reused only when it is complete, was sheared
 from the specimen now in the output directory, and with the configuration of now:
-:func:`reusable`), then draws side by side: the stress
+:func:`reusable`; an interrupted coupled run of the same settings is continued from its
+checkpoint, :func:`coupler.undrained.continuable`), then draws side by side: the stress
 paths with a marker every 0.5 % strain (Figs. 5a, 6), the stress ratio (Figs. 5b, 7),
 the pore pressure (Fig. 10; with DEM-CV's equivalent pore pressure, :func:`cv_pore_pressure`,
 which the paper does not draw), and, at the last snapshot, the particle velocity
@@ -18,7 +19,6 @@ import sys
 import time
 from pathlib import Path
 
-import h5py
 import matplotlib.pyplot as plt
 import numpy as np
 
@@ -31,6 +31,7 @@ from coupler.output import (
     Result,
     config_differences,
     read_result,
+    run_record,
 )
 from coupler.plots import (
     draw_particle_stress,
@@ -39,7 +40,7 @@ from coupler.plots import (
     draw_velocity_field,
 )
 from coupler.prepare import load_specimen
-from coupler.undrained import result_path, run_undrained_biaxial
+from coupler.undrained import continuable, result_path, run_undrained_biaxial
 
 SMALL_STRAIN = 0.04
 """Upper end of the small-strain range of Fig. 5, where DEM-LBM should follow DEM-CV."""
@@ -88,7 +89,10 @@ def run_comparison(config: Config, compressibilities=None) -> dict:
     for beta in betas:
         path = result_path(config, beta)
         if not reusable(path, specimen, config, COUPLED_SECTIONS):
-            run_undrained_biaxial(config, compressibility=beta)
+            # an interrupted run of these settings continues; anything else starts again
+            resume = continuable(config, beta, specimen)
+            run_undrained_biaxial(config, restart=resume, compressibility=beta,
+                                  start_over=not resume)
         coupled[beta] = read_result(path)
     figures = draw_comparison(cv, coupled, config.run.path)
     rows = [{"beta": beta, "q_difference_below_4pct": q_difference(r, cv),
@@ -109,13 +113,10 @@ def reusable(path: Path, specimen_created: str, config: Config, sections) -> boo
     ``sections`` of the configuration (:func:`coupler.output.config_differences`: it may have
     run further and sampled elsewhere). A killed run, a re-prepared specimen or a changed
     rate, fluid or material is run again, not compared."""
-    if not path.is_file():
-        return False
-    with h5py.File(path, "r") as h5:
-        if "summary" not in h5 or str(h5.attrs.get("specimen_created", "")) != specimen_created:
-            return False
-        stored = str(h5.attrs.get("config", ""))
-    return not config_differences(stored, config, sections)
+    record = run_record(path)
+    return (record is not None and record.finished
+            and record.specimen_created == specimen_created
+            and not config_differences(record.config, config, sections))
 
 
 def draw_comparison(cv: Result, coupled: dict, out_dir: Path) -> list[Path]:

@@ -1,21 +1,27 @@
-"""Stopping a coupled run on SIGINT or SIGTERM with a checkpoint, so that nothing is lost.
+"""Stopping a coupled run on SIGINT, SIGTERM or SIGUSR1 with a checkpoint, so that nothing
+is lost.
 
 A batch system ends a job with SIGTERM (Slurm: at the time limit or on ``scancel``, then
-SIGKILL some time later); a user presses Ctrl-C (SIGINT). While :class:`StopRequests` is
-installed the first such signal is only recorded; the run's loop asks
+SIGKILL some time later) and can warn it ahead with another signal (``sbatch
+--signal=USR1@300``); a user presses Ctrl-C (SIGINT). Under ``mpirun`` prefer SIGUSR1:
+Open MPI passes it on to the ranks as it is, while on SIGTERM or SIGINT it kills the ranks
+itself, with SIGKILL after ``odls_base_sigkill_timeout`` (1 s by default), which a large
+checkpoint does not fit in. While :class:`StopRequests` is installed the first such signal
+is only recorded; the run's loop asks
 :meth:`StopRequests.pending` after every LBM step, writes a checkpoint at that step and
 raises :class:`RunInterrupted`, which ``demlbm`` reports with the command that continues
 the run. On several MPI ranks the ranks may receive the signal at different steps, so
-:meth:`~StopRequests.pending` reduces over them and every rank stops at the same step. A
-second signal takes the default action at once (the checkpoint being written is atomic,
-:mod:`coupler.checkpoint`, so the previous one is kept).
+:meth:`~StopRequests.pending` reduces over them and every rank stops at the same step.
+After the first, Ctrl-C takes its usual action at once (the checkpoint being written is
+atomic, :mod:`coupler.checkpoint`, so the previous one is kept); SIGTERM and SIGUSR1 are
+only recorded again.
 """
 
 from __future__ import annotations
 
 import signal
 
-STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGUSR1)
 
 
 class RunInterrupted(Exception):
@@ -27,7 +33,7 @@ class RunInterrupted(Exception):
 
 
 class StopRequests:
-    """Context manager recording SIGINT and SIGTERM (see the module docstring).
+    """Context manager recording SIGINT, SIGTERM and SIGUSR1 (see the module docstring).
 
     ``comm`` is the MPI communicator of a run on several ranks, or None.
     """
@@ -48,7 +54,9 @@ class StopRequests:
 
     def _record(self, signum: int, frame) -> None:
         self.signum = self.signum or signum
-        signal.signal(signum, self._previous[signum])   # a second one acts at once
+        # a second Ctrl-C acts at once; SIGTERM and SIGUSR1 may come twice (a batch system
+        # signals every process of a job, and mpirun passes them on), so they stay recorded
+        signal.signal(signal.SIGINT, self._previous[signal.SIGINT])
 
     def pending(self) -> int:
         """The signal number that asks this run to stop (0: none), the same on every rank."""

@@ -202,8 +202,8 @@ def load_library() -> ctypes.CDLL:
 
 _REPORTER_SOURCE = r"""
 import signal, sys
-# a batch system's SIGTERM, or Ctrl-C, reaches the whole process group: the run stops on
-# it in order (coupler.interrupt), and this process must live on to hear how it ended
+# a batch system may signal every process of the job: the run stops on it in order
+# (coupler.interrupt), and this process must live on to hear how it ended
 signal.signal(signal.SIGINT, signal.SIG_IGN)
 signal.signal(signal.SIGTERM, signal.SIG_IGN)
 fd, log, screen = int(sys.argv[1]), sys.argv[2], sys.argv[3]
@@ -240,8 +240,9 @@ class _ErrorReporter:
     clean close (or a normal interpreter exit) writes ``closed``; any other end
     of this process (LIGGGHTS' ``exit(1)``, ``MPI_Abort``, a crash) leaves the
     pipe silent at EOF, and the reporter prints the log's ``ERROR`` lines and
-    the log path to the inherited stderr. It ignores SIGINT and SIGTERM, which
-    a terminal or a batch system sends to the whole process group.
+    the log path to the inherited stderr. It runs in a session of its own and
+    ignores SIGINT and SIGTERM, so that the signals that stop a run in order do
+    not end it first.
     """
 
     def __init__(self, log_path: Path, screen_path: Path):
@@ -260,6 +261,7 @@ class _ErrorReporter:
             pass_fds=(read_fd,),
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
+            start_new_session=True,   # Ctrl-C at the terminal reaches its process group only
         )
         os.close(read_fd)
         atexit.register(self.disarm)

@@ -100,6 +100,26 @@ COUPLED_SECTIONS = CV_SECTIONS + ("fluid", "coupling")
 _SAMPLING_KEYS = ("snapshot_strains", "sample_strain")
 
 
+@dataclasses.dataclass(frozen=True)
+class RunRecord:
+    """What a result file says of its run: finished (it holds its summary, which a run
+    writes last), the specimen it was sheared from (``specimen_created``) and its
+    configuration (``config``, :func:`config_json`)."""
+
+    finished: bool
+    specimen_created: str
+    config: str
+
+
+def run_record(path: Path) -> RunRecord | None:
+    """The :class:`RunRecord` of the result file ``path``; None when there is no file."""
+    if not path.is_file():
+        return None
+    with h5py.File(path, "r") as h5:
+        return RunRecord("summary" in h5, str(h5.attrs.get("specimen_created", "")),
+                         str(h5.attrs.get("config", "")))
+
+
 def config_differences(stored: str, config, sections, ignore=()) -> list[str]:
     """``[section] key`` of each setting of ``sections`` where ``config`` differs from
     ``stored`` (a result file's ``config`` attribute, :func:`config_json`). Not counted:
@@ -283,7 +303,8 @@ def reopen_result(path: Path, rows: int, snapshots: int) -> ResultFile:
         h5.close()
         raise ResultFileError(f"{path} holds {held} samples, its checkpoint expects {rows}: "
                               "the file was written again after the checkpoint, and a "
-                              "restart would leave a gap; run without --restart to start "
+                              "restart would leave a gap; remove the checkpoint (the "
+                              "directory next to it) and run without --restart to start "
                               "again")
     for ds in series.values():
         ds.resize((rows,))

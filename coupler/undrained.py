@@ -24,7 +24,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from coupler.biaxial import STRAIN_TOLERANCE, Recorder, next_sample_strain, sample_strains
@@ -42,6 +41,7 @@ from coupler.output import (
     bvalue_rows,
     config_differences,
     reopen_result,
+    run_record,
 )
 from coupler.platens import NAMES
 from coupler.plots import plot_result
@@ -131,18 +131,16 @@ def _check_restart(out: Path, config: Config) -> None:
     final strain it was started with). Nor when there is nothing to continue: ``out`` is
     missing (its settings could not be checked), or the run finished (``out`` has its
     summary)."""
-    if not out.is_file():
+    record = run_record(out)
+    if record is None:
         others = sorted(p.name for p in out.parent.glob("biaxial_coupled_*.h5"))
         held = (f" ({out.parent} holds {', '.join(others)}: the compressibility in the name "
                 "follows from [fluid] tau or compressibility, so a run continues only with "
                 "the fluid settings it was started with)") if others else ""
         raise ConfigError(f"--restart: there is no result file {out} to continue{held}; run "
                           "without --restart to start the run")
-    with h5py.File(out, "r") as h5:
-        stored = str(h5.attrs.get("config", ""))
-        finished = "summary" in h5
-    differ = config_differences(stored, config, COUPLED_SECTIONS)
-    if finished:
+    differ = config_differences(record.config, config, COUPLED_SECTIONS)
+    if record.finished:
         also = f", and it was run with other settings of {', '.join(differ)}" if differ else ""
         raise ConfigError(f"--restart: {out} is a finished run (it holds its summary), so "
                           f"there is nothing to continue{also}; run without --restart to run "
@@ -153,27 +151,44 @@ def _check_restart(out: Path, config: Config) -> None:
             "them to continue it, or run without --restart to start again")
 
 
-def _check_new_run(out: Path, ckpt: Path) -> None:
-    """ConfigError when ``out`` is an unfinished run that its checkpoint ``ckpt`` can
-    continue: a new run would overwrite the samples it wrote (a batch script that lacks
-    ``--restart`` would lose them on every requeue). A checkpoint without such a result file
-    cannot be continued; the new run removes it."""
-    if not ((ckpt / STATE_FILE).is_file() and out.is_file()):
-        return
-    with h5py.File(out, "r") as h5:
-        finished = "summary" in h5
-        samples = len(h5["timeseries/axial_strain"]) if "timeseries/axial_strain" in h5 else 0
-    if not finished:
-        raise ConfigError(f"{out} is an unfinished run ({samples} samples) with a checkpoint "
-                          f"in {ckpt}: continue it with --restart, or remove {ckpt} to run it "
-                          "again from the start")
+def _interrupted(out: Path) -> bool:
+    """Whether ``out`` is an unfinished run with a checkpoint next to it."""
+    record = run_record(out)
+    return (record is not None and not record.finished
+            and (checkpoint_dir(out) / STATE_FILE).is_file())
+
+
+def _check_new_run(out: Path) -> None:
+    """ConfigError when ``out`` is an unfinished run with a checkpoint: a new run would
+    overwrite the samples it wrote (a batch script that lacks ``--restart`` would lose them
+    on every requeue). A checkpoint without such a result file cannot be continued; the new
+    run removes it."""
+    if _interrupted(out):
+        ckpt = checkpoint_dir(out)
+        raise ConfigError(f"{out} is an unfinished run with a checkpoint in {ckpt}: continue "
+                          f"it with --restart, or remove {ckpt} to run it again from the "
+                          "start")
+
+
+def continuable(config: Config, beta: float, specimen_created: str) -> bool:
+    """Whether the coupled run of ``config`` at ``beta`` was interrupted and can go on: its
+    result file unfinished with a checkpoint, sheared from the specimen ``specimen_created``,
+    with the same settings (:func:`_check_restart` would let it)."""
+    out = result_path(config, beta)
+    if not _interrupted(out):
+        return False
+    record = run_record(out)
+    return (record.specimen_created == specimen_created
+            and not config_differences(record.config, config, COUPLED_SECTIONS))
 
 
 def run_undrained_biaxial(config: Config, restart: bool = False,
-                          compressibility: float | None = None) -> dict:
+                          compressibility: float | None = None,
+                          start_over: bool = False) -> dict:
     """Run (or continue, ``restart``) the coupled undrained biaxial test; return the summary.
 
-    ``compressibility`` (1/Pa) overrides ``[fluid]``.
+    ``compressibility`` (1/Pa) overrides ``[fluid]``. A new run over an interrupted one is
+    refused (:func:`_check_new_run`) unless ``start_over``, which discards it.
     """
     wall_start = time.perf_counter()
     beta = fluid_units(config, compressibility).beta
@@ -181,8 +196,8 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
     ckpt = checkpoint_dir(out)
     if restart:
         _check_restart(out, config)
-    else:
-        _check_new_run(out, ckpt)
+    elif not start_over:
+        _check_new_run(out)
     packing, _, specimen_attrs = load_specimen(config)
     sigma_c = float(specimen_attrs["confining_stress"])
     b = config.biaxial
@@ -201,6 +216,8 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
             platens.set_stress(("left", "right"), sigma_c + run.initial_pore_pressure,
                                mode="confining")
         writer = run.dem.lmp.rank == 0
+        if writer and not restart and ckpt.exists():
+            shutil.rmtree(ckpt)   # stale (or discarded, start_over): before the file is cut
         if not writer:
             h5 = DiscardedResult()
         elif restart:
@@ -217,8 +234,6 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
             vtk_dir = out.parent / f"vtk_coupled_{beta:.3g}" if writer else None
             if writer and not restart:
                 clear_snapshots(vtk_dir)
-                if ckpt.exists():   # stale: _check_new_run let it go
-                    shutil.rmtree(ckpt)
             if writer and restart and progress.get("ranks", ranks) != ranks:
                 print(f"warning: the checkpoint was written on {progress['ranks']} MPI "
                       f"rank(s), the run continues on {ranks}: the reductions change order, "
@@ -274,13 +289,14 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
                                           "first": first, "ranks": ranks,
                                           "confining": confining.state()})
                 if signum:
-                    recorder.bar.close()
+                    recorder.close()
                     raise RunInterrupted(
                         f"stopped by {signal.Signals(signum).name} at LBM step "
                         f"{run.solver.step_count} (axial strain "
                         f"{recorder.strain()['axial']:.4g}, {samples} samples written), "
-                        f"checkpoint written to {ckpt}: run the same command with --restart "
-                        "to continue", signum)
+                        f"checkpoint written to {ckpt}: 'demlbm biaxial CONFIG --mode coupled "
+                        "--restart' continues it ('demlbm compare' and 'demo' continue it by "
+                        "themselves)", signum)
                 run.stepper.timer.total += time.perf_counter() - tick
             recorder.close()
             last = recorder.last

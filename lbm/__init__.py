@@ -14,7 +14,8 @@ from pathlib import Path
 
 _HERE = Path(__file__).resolve().parent
 #: packages whose sources name the cache directory: only ``lbm``, which holds every
-#: numba-compiled function (``coupler`` has none: an edit there keeps the compiled kernels)
+#: numba-compiled function of the package (``coupler`` has none, so an edit there keeps the
+#: compiled kernels; ``benchmarks`` has a few, each calling nothing outside its own file)
 _SOURCE_ROOTS = (_HERE,)
 
 

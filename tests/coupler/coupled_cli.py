@@ -40,9 +40,11 @@ def run_biaxial(config, toml, ranks: int, *options) -> dict:
 
 def kill_after_first_checkpoint(config, toml, ranks: int,
                                 sig: int = signal.SIGKILL) -> tuple[int, str]:
-    """Start the run of ``config`` and send it ``sig`` (to its process group; SIGKILL by
-    default) as soon as its first checkpoint is complete (the state file is renamed into
-    place last); its exit status and standard error once it has ended."""
+    """Start the run of ``config`` and send it ``sig`` as soon as its first checkpoint is
+    complete (the state file is renamed into place last): SIGKILL (the default) to its
+    process group, any other signal to the process started (mpirun on several ranks), as a
+    user or a batch system sends it. Its exit status and standard error once it has
+    ended."""
     from coupler.checkpoint import STATE_FILE, checkpoint_dir
     from coupler.undrained import result_path
 
@@ -56,7 +58,10 @@ def kill_after_first_checkpoint(config, toml, ranks: int,
             assert proc.poll() is None, "the run ended before its first checkpoint"
             assert time.monotonic() < deadline, "no checkpoint within 900 s"
             time.sleep(0.02)
-        os.killpg(proc.pid, sig)
+        if sig == signal.SIGKILL:
+            os.killpg(proc.pid, sig)
+        else:
+            os.kill(proc.pid, sig)
         proc.wait(timeout=300)
         err.seek(0)
         return proc.returncode, err.read()

@@ -8,7 +8,13 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from coupler.checkpoint import _PLATEN_FIELDS, read_checkpoint, restore_platens, write_checkpoint
+from coupler.checkpoint import (
+    _PLATEN_FIELDS,
+    CheckpointError,
+    read_checkpoint,
+    restore_platens,
+    write_checkpoint,
+)
 from coupler.platens import NAMES
 
 
@@ -18,7 +24,7 @@ def test_a_checkpoint_without_the_ramp_state_is_refused_with_the_fix():
     before the controller is touched (a default of 0 would stop the axial platens)."""
     old = [k for k in _PLATEN_FIELDS if k not in ("target_speed", "ramp_start", "ramp_time")]
     attrs = {f"{n}_{k}": 0.0 for n in NAMES for k in old}
-    with pytest.raises(ValueError, match="left_target_speed.*older demlbm.*without --restart"):
+    with pytest.raises(CheckpointError, match="left_target_speed.*older demlbm.*remove it"):
         restore_platens(None, attrs)
 
 
@@ -66,5 +72,5 @@ def test_a_checkpoint_keeps_one_matching_pair_of_files_even_if_killed_while_writ
     lattice, _, progress, dem_file = read_checkpoint(tmp_path)   # still the step-200 pair
     assert dem_file.name == "dem.200.restart" and lattice["f"][0] == 200.0
     dem_file.unlink()
-    with pytest.raises(FileNotFoundError, match="lacks its LIGGGHTS file dem.200.restart"):
+    with pytest.raises(CheckpointError, match="lacks its LIGGGHTS file dem.200.restart; remove"):
         read_checkpoint(tmp_path)

@@ -117,3 +117,31 @@ def test_bvalue_rows_are_those_of_this_specimen_and_settings_and_a_sweep_keeps_t
 
     with pytest.raises(ResultFileError, match="nothing to draw yet .no finished B-value test"):
         plot_file(fresh)
+
+
+def test_an_interrupted_coupled_run_is_continuable_only_as_it_was(tmp_path):
+    """``coupler.undrained.continuable`` (what ``demlbm compare`` and ``demo`` continue by
+    themselves): an unfinished result file with a checkpoint, from the same specimen and
+    with the same settings; not once finished, from another specimen, with another
+    setting that shapes the run, or without the checkpoint's state file."""
+    from coupler.checkpoint import STATE_FILE, checkpoint_dir
+    from coupler.undrained import continuable, result_path
+
+    config = config_from_dict({"run": {"output_dir": str(tmp_path)}})
+    beta = 2.4e-5
+    path = result_path(config, beta)
+    with ResultFile(path, "biaxial", config, mode="coupled") as h5:
+        h5.set_attrs(specimen_created="today")
+        h5.append({"time": 0.0})
+    assert not continuable(config, beta, "today")           # no checkpoint yet
+    state = checkpoint_dir(path) / STATE_FILE
+    state.parent.mkdir()
+    state.write_bytes(b"")
+    assert continuable(config, beta, "today")
+    assert not continuable(config, beta, "yesterday")
+    faster = config_from_dict({"run": {"output_dir": str(tmp_path)},
+                               "biaxial": {"inertial_number": 2e-3}})
+    assert not continuable(faster, beta, "today")
+    with reopen_result(path, rows=1, snapshots=0) as h5:
+        h5.write_summary({"p_final": 1.0})
+    assert not continuable(config, beta, "today")

@@ -17,6 +17,8 @@ run or another MPI build), and the fluid mass between the platens conserved to 1
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -62,6 +64,8 @@ def test_two_rank_restart_matches_the_uninterrupted_two_rank_run(prepared, tmp_p
     check_kill_and_restart(prepared[0], tmp_path, ranks=2)
 
 
+@pytest.mark.skipif(os.environ.get("HDF5_USE_FILE_LOCKING", "").upper() == "FALSE",
+                    reason="HDF5 file locking is off: another process cannot hold the file")
 def test_an_error_on_rank_0_alone_ends_both_ranks(prepared, tmp_path):
     """Rank 0 alone writes the result file; when it cannot (here another process holds the
     file open, so HDF5 cannot lock it) its error must end rank 1 too, which would otherwise
@@ -88,3 +92,41 @@ def test_an_error_on_rank_0_alone_ends_both_ranks(prepared, tmp_path):
     assert proc.returncode != 0
     assert "unable to lock file" in proc.stderr, proc.stderr[-2000:]
     assert time.monotonic() - start < 300
+
+
+def test_sigusr1_stops_both_ranks_at_one_step_and_a_gap_is_refused_on_rank_0(prepared,
+                                                                           tmp_path):
+    """SIGUSR1 to mpirun (which passes it on as it is) after the first checkpoint: both
+    ranks stop at the same LBM step (the signal reduced over the ranks), write one
+    checkpoint there, and the job exits 138 with one message. Then the result file is cut
+    back to no sample (the checkpoint knows of the first, at zero strain): the restart's
+    check of the rows (``reopen_result``, rank 0 only) refuses it, and its error, caught on
+    rank 0 alone, ends rank 1 too."""
+    import re
+    import signal
+    import subprocess
+
+    import h5py
+
+    from coupler.checkpoint import checkpoint_dir, read_checkpoint
+    from coupler.undrained import result_path
+    from lbm.launch import ROOT
+    from tests.coupler.coupled_cli import biaxial_command, kill_after_first_checkpoint
+
+    config = coupled_config(prepared[0], run={"output_dir": str(tmp_path)})
+    copy_specimen(prepared[0], config)
+    code, err = kill_after_first_checkpoint(config, tmp_path / "run.toml", 2, signal.SIGUSR1)
+    assert code == 128 + signal.SIGUSR1, err[-2000:]
+    stops = re.findall(r"stopped by SIGUSR1 at LBM step (\d+)", err)
+    assert len(stops) == 1, err[-2000:]
+    out = result_path(config, config.fluid.compressibility)
+    *_, dem_file = read_checkpoint(checkpoint_dir(out))
+    assert dem_file.name == f"dem.{stops[0]}.restart"
+
+    with h5py.File(out, "a") as h5:
+        for ds in h5["timeseries"].values():
+            ds.resize((0,))
+    cmd, env = biaxial_command(config, tmp_path / "run.toml", 2, "--restart")
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert "holds 0 samples, its checkpoint expects 1" in proc.stderr

@@ -48,7 +48,7 @@ def test_every_compiled_function_is_in_the_hashed_sources():
     coupler = Path(lbm.__file__).resolve().parent.parent / "coupler"
     for path in sorted(coupler.rglob("*.py")):
         text = path.read_text()
-        assert not any(word in text for word in ("@njit", "@jit", "from numba import")), path
+        assert not any(word in text for word in ("njit", "@jit", "numba.jit", "from numba")), path
 
 
 def test_kernels_are_cached_in_the_directory_of_these_sources():
