@@ -112,9 +112,10 @@ def advance(solver, k0, k1):
 
 def readings(solver):
     """Collective readings: (mass, pressure, platen forces, platen pore pressures, particle
-    forces) of the last step."""
+    forces, pressure of the fluid inside the particles) of the last step."""
     return (solver.fluid_mass_lu(), solver.mean_pressure_si(), solver.platen_forces_si(),
-            solver.platen_pore_pressures_si(), solver.particle_forces_lu())
+            solver.platen_pore_pressures_si(), solver.particle_forces_lu(),
+            solver.mean_pressure_si(inside_particles=True))
 
 
 def rel(a, b):
@@ -130,7 +131,7 @@ def run_case(comm, dims, steps, scheme, precision, remap):
     advance(par, 0, steps // 2)
     ckpt = par.state()
     advance(par, steps // 2, steps)
-    mass, pressure, pforce, ppore, fforce = readings(par)
+    mass, pressure, pforce, ppore, fforce, pin = readings(par)
     f_par = par.gather_populations()
     rect = par._rect.copy()
 
@@ -155,6 +156,7 @@ def run_case(comm, dims, steps, scheme, precision, remap):
         s_mass, s_pressure, s_pforce, s_ppore = ser.fluid_mass_lu(), ser.mean_pressure_si(), \
             ser.platen_forces_si(), ser.platen_pore_pressures_si()
         s_fforce = ser._particle_force
+        s_pin = ser.mean_pressure_si(inside_particles=True)
         f_ser = ser.state()["f"]
         # the decomposed checkpoint continued serially
         ser_again = FluidSolver(SHAPE, UNITS, walls=True, **options)
@@ -177,6 +179,7 @@ def run_case(comm, dims, steps, scheme, precision, remap):
                "populations_max_abs": float(scale),
                "mass_rel_diff": abs(mass - s_mass) / s_mass,
                "pressure_rel_diff": abs(pressure - s_pressure) / abs(s_pressure),
+               "particle_pressure_rel_diff": abs(pin - s_pin) / abs(s_pin),
                "platen_force_rel_diff": rel(pforce, s_pforce),
                "platen_pore_pressure_rel_diff": rel(ppore, s_ppore),
                "particle_force_rel_diff": rel(fforce[:, :3], s_fforce[:, :3]),
@@ -212,6 +215,7 @@ def run_case(comm, dims, steps, scheme, precision, remap):
                          and out["mass_rel_diff"] < 1e-13
                          and out["restart_mass_rel_diff"] < 1e-13
                          and out["pressure_rel_diff"] < 1e-13
+                         and out["particle_pressure_rel_diff"] < 1e-13
                          and max(out["platen_force_rel_diff"],
                                  out["platen_pore_pressure_rel_diff"],
                                  out["particle_force_rel_diff"],
