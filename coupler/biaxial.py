@@ -109,19 +109,19 @@ class Recorder:
                    porosity=area_porosity(particles["radii"], platens.area),
                    **platens.record(), **(extra or {}))
         self.h5.append(row)
+        state = {**particles, "stress": sigma_p}
         while self.pending and eps["axial"] >= self.pending[0] - STRAIN_TOLERANCE:
             self.pending.pop(0)
             self.snapshots_written += 1
             self.snapshot_strain = eps["axial"]
-            self.h5.write_snapshot({**particles, "stress": sigma_p}, eps["axial"], platens.time)
+            self.h5.write_snapshot(state, eps["axial"], platens.time)
             if self.vtk_dir is not None:     # None: an MPI rank that does not write
-                write_particles_vtk(self.vtk_dir / f"snapshot_{eps['axial']:.4f}.vtk",
-                                    {**particles, "stress": sigma_p})
+                write_particles_vtk(self.vtk_dir / f"snapshot_{eps['axial']:.4f}.vtk", state)
         self.bar.n = min(eps["axial"], self.bar.total)
         self.bar.set_postfix_str(f"q/p' {row['ratio']:.3f} p' {row['p']:.3g} Pa "
                                  f"I {inertial:.1e}")
         self.last = row
-        self.last_particles = {**particles, "stress": sigma_p}
+        self.last_particles = state
         return row
 
     def resume(self, written: int, last_strain: float) -> None:

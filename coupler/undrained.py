@@ -38,6 +38,7 @@ from coupler.output import (
     COUPLED_SECTIONS,
     DiscardedResult,
     ResultFile,
+    RunRecord,
     bvalue_rows,
     config_differences,
     reopen_result,
@@ -151,11 +152,12 @@ def _check_restart(out: Path, config: Config) -> None:
             "them to continue it, or run without --restart to start again")
 
 
-def _interrupted(out: Path) -> bool:
-    """Whether ``out`` is an unfinished run with a checkpoint next to it."""
+def _interrupted(out: Path) -> RunRecord | None:
+    """The record of ``out`` when it is an unfinished run with a checkpoint next to it."""
     record = run_record(out)
-    return (record is not None and not record.finished
-            and (checkpoint_dir(out) / STATE_FILE).is_file())
+    if record is None or record.finished or not (checkpoint_dir(out) / STATE_FILE).is_file():
+        return None
+    return record
 
 
 def _check_new_run(out: Path) -> None:
@@ -163,7 +165,7 @@ def _check_new_run(out: Path) -> None:
     overwrite the samples it wrote (a batch script that lacks ``--restart`` would lose them
     on every requeue). A checkpoint without such a result file cannot be continued; the new
     run removes it."""
-    if _interrupted(out):
+    if _interrupted(out) is not None:
         ckpt = checkpoint_dir(out)
         raise ConfigError(f"{out} is an unfinished run with a checkpoint in {ckpt}: continue "
                           f"it with --restart, or remove {ckpt} to run it again from the "
@@ -174,11 +176,8 @@ def continuable(config: Config, beta: float, specimen_created: str) -> bool:
     """Whether the coupled run of ``config`` at ``beta`` was interrupted and can go on: its
     result file unfinished with a checkpoint, sheared from the specimen ``specimen_created``,
     with the same settings (:func:`_check_restart` would let it)."""
-    out = result_path(config, beta)
-    if not _interrupted(out):
-        return False
-    record = run_record(out)
-    return (record.specimen_created == specimen_created
+    record = _interrupted(result_path(config, beta))
+    return (record is not None and record.specimen_created == specimen_created
             and not config_differences(record.config, config, COUPLED_SECTIONS))
 
 
