@@ -6,6 +6,10 @@ storage type (float32 arithmetic for fp32 storage); the platen pass (:mod:`lbm.w
 force sums in float64.
 """
 
+from contextlib import contextmanager
+
+import llvmlite.binding as llvm
+
 #: LLVM fast-math flags for every kernel: everything except ``nnan``/``ninf`` so that NaN
 #: and inf still fail the comparisons of the instability check (:func:`lbm.kernels.rows.unstable`).
 FASTMATH = {"contract", "arcp", "reassoc", "nsz", "afn"}
@@ -33,3 +37,25 @@ _declare_noalias_option()
 #: options of row functions whose array arguments never overlap (:mod:`lbm.kernels.inplace`):
 #: LLVM may then vectorise loads and stores to different arrays without run-time checks
 NOALIAS = {**ROW, "noalias": True}
+
+#: LLVM's machine scheduler (``-misched``) for the particle-free in-place kernel
+#: (:func:`lbm.kernels.inplace.inplace_fluid_step`). The default one (GenericScheduler)
+#: starts every BGK cell by loading its 15 populations and keeps them live across the
+#: moments, spilling 36 vectors per loop iteration on AVX2 (16 registers); ``ilpmin``
+#: schedules for register pressure (stack accesses per vector 118 -> 78) and ran in-place
+#: BGK at 208^3 on 2 threads 1.34-1.50x faster in fp64 and 1.26-1.28x in fp32 (AMD znver3,
+#: one process per build). The PSM kernel keeps the default: it ran 6-7% slower with
+#: ``ilpmin`` (``docs/lbm-performance.md``, 2026-12-22, fifth session).
+FLUID_SCHEDULER = "ilpmin"
+
+
+@contextmanager
+def machine_scheduler(name):
+    """LLVM's machine scheduler set to ``name`` for what numba compiles inside the block
+    (a process-wide LLVM option, read when machine code is generated; a kernel loaded from
+    numba's cache is not compiled again), then back to the target's default."""
+    llvm.set_option("", f"-misched={name}")
+    try:
+        yield
+    finally:
+        llvm.set_option("", "-misched=default")

@@ -252,6 +252,32 @@ def _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels, 
             stats[z] += np.float64(bad)
 
 
+@njit(inline="always", **OPT)
+def _rows(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, centres, vels, omegas,
+          period, window, acc, u2_limit, stats):
+    """The body of :func:`inplace_step` and :func:`inplace_fluid_step`: the z planes in
+    ``acc.shape[0]`` parallel chunks, each with its own row buffer and scratch."""
+    vol = nz * ny * nx
+    fs = directions(buf, stride, vol)
+    omega = 1.0 / tau
+    om = typed(omega, buf)
+    omm = typed(omega_m, buf)
+    lim = typed(u2_limit, buf)
+    tm = tau - 0.5
+    iperiod = inverse_period(period)
+    epsf = eps.reshape(-1)
+    idsf = ids.reshape(-1)
+    acc[:] = 0.0
+    nchunk = acc.shape[0]
+    for c in prange(nchunk):
+        ob = row_buffer(buf)
+        scratch = block_scratch()
+        for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
+            stats[z] = 0.0
+            _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels,
+                   omegas, period, iperiod, window, acc, c, lim, stats, ob, scratch)
+
+
 @njit(parallel=True, cache=True, **OPT)
 def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, centres, vels,
                  omegas, period, window, acc, u2_limit, stats):
@@ -279,22 +305,15 @@ def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, cent
     eps, ids, centres, vels, omegas, period, acc, u2_limit, stats
         As in :func:`lbm.kernels.psm.psm_step` (``acc`` is zeroed).
     """
-    vol = nz * ny * nx
-    fs = directions(buf, stride, vol)
-    omega = 1.0 / tau
-    om = typed(omega, buf)
-    omm = typed(omega_m, buf)
-    lim = typed(u2_limit, buf)
-    tm = tau - 0.5
-    iperiod = inverse_period(period)
-    epsf = eps.reshape(-1)
-    idsf = ids.reshape(-1)
-    acc[:] = 0.0
-    nchunk = acc.shape[0]
-    for c in prange(nchunk):
-        ob = row_buffer(buf)
-        scratch = block_scratch()
-        for z in range(c * nz // nchunk, (c + 1) * nz // nchunk):
-            stats[z] = 0.0
-            _plane(fs, z, nz, ny, nx, odd, tm, om, omm, psm, epsf, idsf, centres, vels,
-                   omegas, period, iperiod, window, acc, c, lim, stats, ob, scratch)
+    _rows(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, centres, vels, omegas,
+          period, window, acc, u2_limit, stats)
+
+
+@njit(parallel=True, cache=True, **OPT)
+def inplace_fluid_step(buf, stride, nz, ny, nx, odd, tau, omega_m, eps, ids, centres, vels,
+                       omegas, period, window, acc, u2_limit, stats):
+    """:func:`inplace_step` without particles (BGK in every cell; the arguments as there),
+    compiled apart so that it can take another machine scheduler
+    (:data:`lbm.kernels.FLUID_SCHEDULER`; :func:`lbm.kernels.machine_scheduler`)."""
+    _rows(buf, stride, nz, ny, nx, odd, tau, omega_m, False, eps, ids, centres, vels, omegas,
+          period, window, acc, u2_limit, stats)

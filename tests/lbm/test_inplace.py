@@ -5,6 +5,7 @@ bit-identical restarts."""
 import numpy as np
 import pytest
 
+import lbm.inplace
 from lbm.inplace import InPlacePopulations
 from lbm.lattice import Q
 from lbm.solver import FluidSolver, PlatenState
@@ -57,6 +58,25 @@ def test_in_place_steps_equal_the_pull_steps(precision, spheres):
         momentum_l1 = np.abs(rho * pull.units.velocity_to_lu(pull.velocity_si())).sum()
         np.testing.assert_allclose(aa.fluid_momentum_lu(), pull.fluid_momentum_lu(),
                                    rtol=0, atol=ROUNDING[precision] * momentum_l1)
+
+
+@pytest.mark.parametrize("precision", ["fp64", "fp32"])
+def test_the_particle_free_kernel_equals_the_general_one_bit_for_bit(precision, monkeypatch):
+    """Without particles the solver steps :func:`lbm.kernels.inplace.inplace_fluid_step`,
+    compiled under another machine scheduler (lbm.kernels.FLUID_SCHEDULER): instruction
+    order alone, so the same floating-point results as :func:`inplace_step` with ``psm``
+    False, to the bit."""
+    fluid = _periodic("aa", precision, spheres=False)
+    general = _periodic("aa", precision, spheres=False)
+    fluid.step(3)
+
+    def general_step(buf, stride, nz, ny, nx, odd, tau, omega_m, *args):
+        lbm.inplace.inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, False, *args)
+
+    monkeypatch.setattr(lbm.inplace, "_fluid_step", general_step)
+    general.step(3)
+    np.testing.assert_array_equal(fluid.state()["f"], general.state()["f"])
+    assert np.abs(fluid.state()["f"]).max() > 0.0
 
 
 @pytest.mark.parametrize("streamed", [False, True])
