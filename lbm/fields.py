@@ -48,11 +48,17 @@ def moments(f, force):
     return rho, u
 
 
-@njit(parallel=True, cache=True, fastmath=FASTMATH)
+@njit(parallel=True, cache=True)
 def set_equilibrium(f, rho, u):
     """Set ``f`` to the shifted equilibrium (Eq. 15).
 
     ``rho`` (nz, ny, nx) lattice density, ``u`` (nz, ny, nx, 3) lattice velocity.
+
+    Compiled without fast-math, so that the same fields give the same populations to the bit
+    from every build: with it, the build for a rank's block (another array type) and the
+    serial one loaded from numba's cache put an initial state 1 ulp apart, and the
+    decomposed lattice stopped being bit-identical to the serial one (2026-12-22:
+    ``tests/lbm/test_parallel.py`` on a cold cache, populations 3e-19 apart after 200 steps).
     """
     nz, ny, nx = f.shape[1], f.shape[2], f.shape[3]
     for z in prange(nz):
