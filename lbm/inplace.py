@@ -10,27 +10,10 @@ rebuilds that array from the stored state, :meth:`InPlacePopulations.assign` sto
 import numpy as np
 
 from lbm.inplace_walls import inplace_wall_step, perimeter_densities, perimeter_links
-from lbm.kernels import FLUID_SCHEDULER, machine_scheduler
 from lbm.kernels.inplace import direction_stride, inplace_fluid_step, inplace_step
 from lbm.kernels.stores import full_on_line
 from lbm.lattice import OPP, E, Q
 from lbm.walls import perimeter_cells
-
-#: population types whose particle-free kernel this process has called (and so compiled,
-#: or loaded from the cache)
-_FLUID_KERNEL_TYPES = set()
-
-
-def _fluid_step(buf, *args):
-    """:func:`lbm.kernels.inplace.inplace_fluid_step`; its first call per population type,
-    which compiles it, under :data:`lbm.kernels.FLUID_SCHEDULER` (setting the option costs
-    some 40 us, 10% of a step of a 32^3 lattice, so later calls skip it)."""
-    if buf.dtype in _FLUID_KERNEL_TYPES:
-        inplace_fluid_step(buf, *args)
-        return
-    with machine_scheduler(FLUID_SCHEDULER):
-        inplace_fluid_step(buf, *args)
-    _FLUID_KERNEL_TYPES.add(buf.dtype)
 
 
 class InPlacePopulations:
@@ -119,7 +102,7 @@ class InPlacePopulations:
         if len(centres) > 0:
             inplace_step(self.buf, self.stride, nz, ny, nx, odd, tau, omega_m, True, *args)
         else:
-            _fluid_step(self.buf, self.stride, nz, ny, nx, odd, tau, omega_m, *args)
+            inplace_fluid_step(self.buf, self.stride, nz, ny, nx, odd, tau, omega_m, *args)
         if platens is not None:
             inplace_wall_step(self.buf, nz, ny, nx, odd, self._rho_perimeter, cells, slots,
                               walled, rect, xwall, vw, tau, omega_m, eps, ids, centres, vels,

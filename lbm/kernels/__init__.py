@@ -38,14 +38,15 @@ _declare_noalias_option()
 #: LLVM may then vectorise loads and stores to different arrays without run-time checks
 NOALIAS = {**ROW, "noalias": True}
 
-#: LLVM's machine scheduler (``-misched``) for the particle-free in-place kernel
-#: (:func:`lbm.kernels.inplace.inplace_fluid_step`). The default one (GenericScheduler)
-#: starts every BGK cell by loading its 15 populations and keeps them live across the
-#: moments, spilling 36 vectors per loop iteration on AVX2 (16 registers); ``ilpmin``
-#: schedules for register pressure (stack accesses per vector 118 -> 78) and ran in-place
-#: BGK at 208^3 on 2 threads 1.34-1.50x faster in fp64 and 1.26-1.28x in fp32 (AMD znver3,
-#: one process per build). The PSM kernel keeps the default: it ran 6-7% slower with
-#: ``ilpmin`` (``docs/lbm-performance.md``, 2026-12-22, fifth session).
+#: LLVM's machine scheduler (``-misched``) for the particle-free kernels
+#: (:func:`lbm.kernels.inplace.inplace_fluid_step`, :func:`lbm.kernels.bgk.bgk_step`). The
+#: default one (GenericScheduler) starts every BGK cell by loading its 15 populations and
+#: keeps them live across the moments, spilling 36 vectors per loop iteration on AVX2 (16
+#: registers); ``ilpmin`` schedules for register pressure (stack accesses per vector 118 ->
+#: 78) and ran in-place BGK at 208^3 on 2 threads 1.34-1.50x faster in fp64 and 1.26-1.28x
+#: in fp32, the pull BGK 1.13x and 1.36x (AMD znver3, one process per build). The PSM
+#: kernels keep the default: in place it ran 6-7% slower with ``ilpmin``
+#: (``docs/lbm-performance.md``, 2026-12-22, fifth session).
 FLUID_SCHEDULER = "ilpmin"
 
 
@@ -59,3 +60,20 @@ def machine_scheduler(name):
         yield
     finally:
         llvm.set_option("", "-misched=default")
+
+
+def first_call_scheduled(kernel, scheduler=FLUID_SCHEDULER):
+    """``kernel(f, ...)``, whose first call per type of ``f`` (the one that compiles it, or
+    loads it from the cache) runs under :func:`machine_scheduler` ``(scheduler)``; setting the
+    option costs some 40 us, 10% of a step of a 32^3 lattice, so later calls skip it."""
+    compiled = set()
+
+    def call(f, *args):
+        if f.dtype in compiled:
+            return kernel(f, *args)
+        with machine_scheduler(scheduler):
+            result = kernel(f, *args)
+        compiled.add(f.dtype)
+        return result
+
+    return call

@@ -3,6 +3,7 @@
 import numpy as np
 from numba import njit, prange
 
+from lbm.kernels import first_call_scheduled
 from lbm.kernels.rows import (
     OPT,
     R_RHO,
@@ -20,8 +21,8 @@ from lbm.lattice import Q
 
 
 @njit(parallel=True, cache=True, **OPT)
-def bgk_step(f, g, omega, omega_m, box, u2_limit, stats):
-    """One time step ``g = collide(stream(f))`` on the whole box.
+def bgk_kernel(f, g, omega, omega_m, box, u2_limit, stats):
+    """One time step ``g = collide(stream(f))`` on the whole box; called as :data:`bgk_step`.
 
     Parameters
     ----------
@@ -75,3 +76,8 @@ def bgk_step(f, g, omega, omega_m, box, u2_limit, stats):
                 store_block(ob, gg, base, xb, n, stream, off, pend, pnext)
         if stream:
             flush_rows(gg, off, pend, pnext)
+
+
+#: :func:`bgk_kernel`, compiled under the particle-free kernels' machine scheduler
+#: (:data:`lbm.kernels.FLUID_SCHEDULER`; the scheduling changes no result)
+bgk_step = first_call_scheduled(bgk_kernel)

@@ -36,7 +36,7 @@ function of their own, cost several per cent of a step (measured in
 import numpy as np
 from numba import njit, prange, uint64
 
-from lbm.kernels import NOALIAS, OPT
+from lbm.kernels import NOALIAS, OPT, first_call_scheduled
 from lbm.kernels.intrinsics import typed
 from lbm.kernels.rows import (
     R_B1,
@@ -310,10 +310,16 @@ def inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, psm, eps, ids, cent
 
 
 @njit(parallel=True, cache=True, **OPT)
-def inplace_fluid_step(buf, stride, nz, ny, nx, odd, tau, omega_m, eps, ids, centres, vels,
-                       omegas, period, window, acc, u2_limit, stats):
+def inplace_fluid_kernel(buf, stride, nz, ny, nx, odd, tau, omega_m, eps, ids, centres, vels,
+                         omegas, period, window, acc, u2_limit, stats):
     """:func:`inplace_step` without particles (BGK in every cell; the arguments as there),
-    compiled apart so that it can take another machine scheduler
-    (:data:`lbm.kernels.FLUID_SCHEDULER`; :func:`lbm.kernels.machine_scheduler`)."""
+    compiled apart so that it can take another machine scheduler; called as
+    :data:`inplace_fluid_step`."""
     _rows(buf, stride, nz, ny, nx, odd, tau, omega_m, False, eps, ids, centres, vels, omegas,
           period, window, acc, u2_limit, stats)
+
+
+#: :func:`inplace_fluid_kernel`, compiled under the particle-free kernels' machine scheduler
+#: (:data:`lbm.kernels.FLUID_SCHEDULER`, :func:`lbm.kernels.machine_scheduler`; the
+#: scheduling changes no result)
+inplace_fluid_step = first_call_scheduled(inplace_fluid_kernel)

@@ -73,7 +73,7 @@ def test_the_particle_free_kernel_equals_the_general_one_bit_for_bit(precision, 
     def general_step(buf, stride, nz, ny, nx, odd, tau, omega_m, *args):
         lbm.inplace.inplace_step(buf, stride, nz, ny, nx, odd, tau, omega_m, False, *args)
 
-    monkeypatch.setattr(lbm.inplace, "_fluid_step", general_step)
+    monkeypatch.setattr(lbm.inplace, "inplace_fluid_step", general_step)
     general.step(3)
     np.testing.assert_array_equal(fluid.state()["f"], general.state()["f"])
     assert np.abs(fluid.state()["f"]).max() > 0.0
