@@ -29,7 +29,6 @@ from coupler.output import (
     COUPLED_SECTIONS,
     CV_SECTIONS,
     Result,
-    config_differences,
     read_result,
     run_record,
 )
@@ -115,8 +114,7 @@ def reusable(path: Path, specimen_created: str, config: Config, sections) -> boo
     rate, fluid or material is run again, not compared."""
     record = run_record(path)
     return (record is not None and record.finished
-            and record.specimen_created == specimen_created
-            and not config_differences(record.config, config, sections))
+            and record.matches(specimen_created, config, sections))
 
 
 def draw_comparison(cv: Result, coupled: dict, out_dir: Path) -> list[Path]:

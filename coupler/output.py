@@ -110,6 +110,12 @@ class RunRecord:
     specimen_created: str
     config: str
 
+    def matches(self, specimen_created: str, config, sections) -> bool:
+        """Whether the run was sheared from the specimen ``specimen_created`` with the
+        settings of ``sections`` of ``config`` (:func:`config_differences`)."""
+        return (self.specimen_created == specimen_created
+                and not config_differences(self.config, config, sections))
+
 
 def run_record(path: Path) -> RunRecord | None:
     """The :class:`RunRecord` of the result file ``path``; None when there is no file."""

@@ -177,8 +177,7 @@ def continuable(config: Config, beta: float, specimen_created: str) -> bool:
     result file unfinished with a checkpoint, sheared from the specimen ``specimen_created``,
     with the same settings (:func:`_check_restart` would let it)."""
     record = _interrupted(result_path(config, beta))
-    return (record is not None and record.specimen_created == specimen_created
-            and not config_differences(record.config, config, COUPLED_SECTIONS))
+    return record is not None and record.matches(specimen_created, config, COUPLED_SECTIONS)
 
 
 def run_undrained_biaxial(config: Config, restart: bool = False,
