@@ -11,8 +11,14 @@ from lbm.lattice import CS2
 
 def speed_limit_u2(mach_limit):
     """The largest ``u.u`` (lattice units) the instability check allows, ``(Ma_max c_s)^2``,
-    for a Mach limit ``Ma_max``: what the kernels compare each cell against."""
-    return float(mach_limit) ** 2 * CS2
+    for a Mach limit ``Ma_max``: what the kernels compare each cell against. ValueError
+    unless ``0 < Ma_max <= 1`` (NaN would fail every cell; a negative one, squared, would
+    pass for its opposite; above 1 the flow is past the lattice's speed of sound)."""
+    mach = float(mach_limit)
+    if not 0.0 < mach <= 1.0:
+        raise ValueError(f"mach_limit = {mach_limit!r}: must lie in (0, 1] (the largest "
+                         "|u| / c_s the instability check lets through; 0.1-0.3 is usual)")
+    return mach**2 * CS2
 
 
 def check_stats(stats, step, mach_limit, populations, cells, origin=(0, 0, 0), total=None):

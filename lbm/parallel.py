@@ -98,7 +98,7 @@ import time
 
 import numpy as np
 
-from lbm.diagnostics import LatticeInstability, check_stats
+from lbm.diagnostics import LatticeInstability, check_stats, speed_limit_u2
 from lbm.fields import moments, set_equilibrium
 from lbm.inplace import InPlacePopulations
 from lbm.kernels.stores import full_on_line
@@ -109,8 +109,10 @@ from lbm.solver import (
     _WALLS,
     FORCE_CHUNKS,
     MAGIC,
+    body_force_to_lu,
     collide_stream,
     collide_stream_in_place,
+    equilibrium_density,
     particles_to_lu,
     restore_particles,
     threads_for,
@@ -213,6 +215,7 @@ class ParallelFluid(PlatenMotion):
         self.units = units
         self.origin = np.asarray(origin, dtype=np.float64)
         self.precision = precision
+        speed_limit_u2(mach_limit)  # ValueError unless 0 < mach_limit <= 1
         self.mach_limit = float(mach_limit)
         self.collision = collision
         self.walls = _WALLS[walls]
@@ -370,7 +373,7 @@ class ParallelFluid(PlatenMotion):
         nx, ny, nz = self.shape
         lnx, lny, _ = self.local_shape
         ix, iy = self._local_index(0), self._local_index(1)
-        rho = np.broadcast_to(np.asarray(density_lu, float), (nz, ny, nx))
+        rho = equilibrium_density(density_lu, (nz, ny, nx))
         vel = np.broadcast_to(self.units.velocity_to_lu(np.asarray(velocity_si, float)),
                               (nz, ny, nx, 3))
         rho_l = np.ascontiguousarray(rho[:, iy][:, :, ix])
@@ -379,6 +382,8 @@ class ParallelFluid(PlatenMotion):
         set_equilibrium(f, rho_l, vel_l)
         if self.scheme == "aa":
             self._inplace.assign(f)
+        if self.walls and self.step_count == 0:
+            self._open_books()
 
     def set_populations(self, f_global, streamed=False):
         """Load *global* shifted populations ``(Q, nz, ny, nx)`` (ghosts filled too);
@@ -396,8 +401,7 @@ class ParallelFluid(PlatenMotion):
 
     def set_body_force(self, force_density_si):
         """Uniform body force per unit volume, N/m^3, shape (3,)."""
-        u = self.units
-        self._body_force = u.force_to_lu(np.asarray(force_density_si, float) * u.dx**3)
+        self._body_force = body_force_to_lu(self.units, force_density_si)
 
     def set_particles(self, positions, velocities, omegas, radii):
         """All particles (SI (N,3), (N,3), (N,3), (N,), the same on every rank); maps the images
@@ -478,6 +482,8 @@ class ParallelFluid(PlatenMotion):
     def _step(self, n):
         ts = self.time_split
         for _ in range(n):
+            planned = self._plan_platen_step() if self.walls else None
+            cells = self.fluid_cells()   # those of this step, before a platen covers some
             # in place: an odd step between the two exchanges of the module notes, an even
             # one without any
             odd = self.scheme == "aa" and not self._inplace.streamed
@@ -498,12 +504,12 @@ class ParallelFluid(PlatenMotion):
             if self.n_particles or self.walls:
                 self._fold_forces()
             if self.walls:
-                self._book_wall_step(self._wacc.sum(axis=0))
+                self._book_wall_step(self._wacc.sum(axis=0), planned)
             t2 = time.perf_counter()
             ts["forces"] += t2 - t1
             self.step_count += 1
             if self.check_every > 0 and self.step_count % self.check_every == 0:
-                self._check()
+                self._check(cells)
             ts["check"] += time.perf_counter() - t2
 
     def _fold_forces(self):
@@ -559,16 +565,17 @@ class ParallelFluid(PlatenMotion):
         self.comm.Allreduce(a, total, op=MPI.SUM)
         return total
 
-    def _check(self):
-        """Global instability check; every rank raises if any rank counted unstable cells.
-        A rank that counted some names the cause and one of its owned fluid cells (global
+    def _check(self, cells):
+        """Global instability check of the last step, whose owned fluid cells were ``cells``
+        (:meth:`fluid_cells` before the step); every rank raises if any rank counted unstable
+        cells. A rank that counted some names the cause and one of those cells (global
         indices) and gives the count over all ranks; the others say another rank did."""
         total = float(self._sum_over_ranks(np.array([self._stats.sum()]))[0])
         if total == 0.0:
             return
         if self._stats.sum() > 0.0:
             check_stats(self._stats, self.step_count, self.mach_limit, self._populations,
-                        self.fluid_cells(), (0, self._shift[2], self._shift[0]), total)
+                        cells, (0, self._shift[2], self._shift[0]), total)
         raise LatticeInstability(f"step {self.step_count}: the lattice became unstable on "
                                  f"another rank (rank {self.rank} is clean)")
 
@@ -697,7 +704,8 @@ class ParallelFluid(PlatenMotion):
             return None
         centres, vels, omegas, radii = self._particles_lu
         d = {"f": f, "eps": eps, "ids": ids, "centres": centres,
-             "mapped_centres": self.mapping.mapped_centres(centres), "vels": vels,
+             "mapped_centres": self.mapping.mapped_centres(centres),
+             "mappings": np.array(self.mapping.mappings), "vels": vels,
              "omegas": omegas, "radii": radii, "rect": self._rect, "strip": strip,
              "platen_lu": self._platen_lu, "platen_v_lu": self._platen_v_lu,
              "body_force": self._body_force, "particle_force": forces,

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lbm.diagnostics import speed_limit_u2
 from lbm.walls import (
     boundary_pore_terms,
     fluid_rectangle,
@@ -35,6 +36,23 @@ from lbm.walls import (
     pore_reference,
     strip_offsets,
 )
+
+#: fewest cells along an axis with platens: one behind each platen, two of fluid
+MIN_WALLED_CELLS = 4
+
+
+def check_platen_speed(velocity_lu, mach_limit):
+    """ValueError if a platen moves (normal or sliding, lattice units) faster than the
+    instability check lets the fluid move (``mach_limit``, :func:`speed_limit_u2`): the
+    fluid next to it would fail the check, and the moving-wall term (Ladd) holds for
+    slow walls only (at 1.3 cells per step, allowed by a raised limit, the platens swept
+    fluid into the mass books without compressing the rest)."""
+    fastest = float(np.sqrt((np.asarray(velocity_lu) ** 2).sum(axis=-1)).max())
+    limit = float(np.sqrt(speed_limit_u2(mach_limit)))
+    if not fastest <= limit:
+        raise ValueError(f"a platen moves at {fastest:.3g} cells per step, above the fluid's "
+                         f"limit {limit:.3g} (mach_limit {mach_limit:g} times c_s); lower "
+                         "its velocity or the time step")
 
 
 @dataclass(frozen=True)
@@ -61,7 +79,7 @@ class PlatenState:
             v = np.asarray(getattr(self, name), dtype=np.float64)
             if v.shape != (4,) or not np.isfinite(v).all():
                 raise ValueError(f"PlatenState.{name} must be 4 finite numbers "
-                                 "(x-min, x-max, y-min, y-max), got {v!r}")
+                                 f"(x-min, x-max, y-min, y-max), got {v!r}")
             object.__setattr__(self, name, v)
         s = np.zeros((4, 3)) if self.sliding is None else np.asarray(self.sliding, float)
         if s.shape != (4, 3) or not np.isfinite(s).all():
@@ -79,6 +97,11 @@ class PlatenMotion:
         """No platens yet (the rectangle is the whole lattice); with walls, platens one cell
         inside the box faces, at rest."""
         nx, ny, _ = self.shape
+        for axis, n in zip("xy", (nx, ny), strict=True):
+            if axis in self.walls and n < MIN_WALLED_CELLS:
+                raise ValueError(f"platens along {axis} need at least {MIN_WALLED_CELLS} "
+                                 f"cells there (a cell behind each platen and two of fluid), "
+                                 f"got {n}")
         self._rect = np.array([0, nx - 1, 0, ny - 1], dtype=np.int64)
         self._strip = np.zeros(4)
         self._platen_force = np.zeros((4, 5))
@@ -113,20 +136,31 @@ class PlatenMotion:
         if "x" not in self.walls:
             pos_lu[:2] = (-0.5, self.shape[0] - 0.5)
             v_lu[:2] = 0.0
+        check_platen_speed(v_lu, self.mach_limit)
         new_rect = fluid_rectangle(pos_lu, self.shape, xwall="x" in self.walls)
         if self.step_count == 0:
             self._rect = new_rect
-            rho_mean = self._mean_density_lu()
-            i0, i1, j0, j1 = new_rect
-            area = np.array([(j1 - j0 + 1), (j1 - j0 + 1), (i1 - i0 + 1), (i1 - i0 + 1)])
-            s = strip_offsets(pos_lu, new_rect) * area * self.shape[2]
-            if "x" not in self.walls:
-                s[:2] = 0.0
-            self._strip = s * rho_mean if self._keeps_books else np.zeros(4)
         else:
             self._move_rectangle(new_rect, v_lu)
         self._platen_lu = pos_lu
         self._platen_v_lu = v_lu
+        if self.step_count == 0:
+            self._open_books()
+
+    def _open_books(self):
+        """Before the first step (after :meth:`set_platens` or a new initial state): the strip
+        books are the fluid the lattice holds (or lacks) between its faces and the platens at
+        its mean density, ``rho (V_lattice - V_platens)``. The x strips span the lattice's y
+        length, the y strips the platens' x length, so that the corners count once."""
+        i0, i1, j0, j1 = self._rect
+        p = self._platen_lu
+        x_length = p[1] - p[0] if "x" in self.walls else i1 - i0 + 1
+        area = np.array([j1 - j0 + 1, j1 - j0 + 1, x_length, x_length])
+        s = strip_offsets(p, self._rect) * area * self.shape[2]
+        if "x" not in self.walls:
+            s[:2] = 0.0
+        rho_mean = self._mean_density_lu()   # collective on a decomposed lattice
+        self._strip = s * rho_mean if self._keeps_books else np.zeros(4)
 
     def _move_rectangle(self, new_rect, v_lu):
         """Cover / uncover cells so that the fluid rectangle becomes ``new_rect``
@@ -186,18 +220,26 @@ class PlatenMotion:
         ry = (p[3] - p[2]) / (j1 - j0 + 1)
         return np.array([ry, ry, rx, rx])
 
-    def _book_wall_step(self, w):
+    def _plan_platen_step(self):
+        """``(positions, rectangle)``: where the platens will be after the coming step (one
+        step of their velocity) and the fluid rectangle there. Called before the step, so
+        that platens which would leave no fluid between them stop the run with the lattice
+        as it was (:func:`lbm.walls.fluid_rectangle`)."""
+        v = self._platen_v_lu
+        positions = self._platen_lu + np.array([v[0, 0], v[1, 0], v[2, 1], v[3, 1]])
+        return positions, fluid_rectangle(positions, self.shape, xwall="x" in self.walls)
+
+    def _book_wall_step(self, w, planned):
         """After a step: book this process' wall sums ``w`` (4, 6: injected mass, force x,
-        y, z, pore-pressure sums per platen), then advance the platens by one step of their
-        velocity."""
+        y, z, pore-pressure sums per platen), then move the platens to ``planned``
+        (:meth:`_plan_platen_step`, made before the step)."""
         self._strip += w[:, 0]
         self._platen_force = np.concatenate([w[:, 1:4] * self._area_ratio()[:, None],
                                              w[:, 4:6]], axis=1)
-        v = self._platen_v_lu
-        self._platen_lu += np.array([v[0, 0], v[1, 0], v[2, 1], v[3, 1]])
-        new_rect = fluid_rectangle(self._platen_lu, self.shape, xwall="x" in self.walls)
+        positions, new_rect = planned
+        self._platen_lu = positions
         if not np.array_equal(new_rect, self._rect):
-            self._move_rectangle(new_rect, v)
+            self._move_rectangle(new_rect, self._platen_v_lu)
 
     def platen_pore_pressures_si(self):
         """(4,) Pa: pore pressure on each platen (x-min, x-max, y-min, y-max), last step,

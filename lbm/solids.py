@@ -195,14 +195,35 @@ def _clear_row(eps, ids, z, y):
     ids[1, z, y] = -1
 
 
+#: smallest sphere radius the mapping takes, cells: the mapped volume of a sphere is off by
+#: up to 3.5% at 1 cell (over 40 random centres), 10% at 0.8, and 0 at 0.5 on a node; 1.2%
+#: at 1.5, 0.12% at 3 (the paper's 6 cells per diameter)
+MIN_RADIUS_CELLS = 1.0
+
+
+def check_radii(radii_cells):
+    """ValueError unless every radius (cells) is finite and at least
+    :data:`MIN_RADIUS_CELLS`."""
+    radii = np.asarray(radii_cells, dtype=np.float64)
+    if radii.size == 0:
+        return
+    if not np.isfinite(radii).all():
+        raise ValueError("particle radii must be finite")
+    if radii.min() < MIN_RADIUS_CELLS:
+        raise ValueError(
+            f"a sphere of radius {radii.min():.3g} cells is below the {MIN_RADIUS_CELLS:g} "
+            "cell the covering fractions resolve (mapped volume off by 3.5% at 1 cell, "
+            "10% at 0.8, all of it at 0.5); refine dx (the paper uses 6 cells per diameter)")
+
+
 def check_periodic_reach(radii, periodic_lengths):
     """ValueError if a sphere reaches its own periodic image along one of the axes of
     ``periodic_lengths`` ({axis name: length in cells}; ``radii`` in cells).
 
     The cells a sphere covers lie within ``R + sqrt(3)/2`` of its centre. Below half the
-    period a row meets each sphere once (which :func:`map_spheres` assumes) and no run of
-    cells along x crosses the half period, so the kernels take one minimum image per run
-    (:func:`lbm.kernels.rows.solid_block`).
+    period a row meets each sphere once (which :func:`map_spheres` assumes). A run of cells
+    along x may still go past the half period (a sphere covering whole rows), which the
+    kernels correct for (:func:`lbm.kernels.rows._wrap_start`).
     """
     radii = np.asarray(radii, dtype=np.float64)
     if radii.size == 0:

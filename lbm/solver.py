@@ -34,6 +34,7 @@ from lbm.platen_motion import PlatenMotion, PlatenState  # noqa: F401  (PlatenSt
 from lbm.solids import (
     MappingReuse,
     check_periodic_reach,
+    check_radii,
     map_spheres,
     numbered_as_given,
     row_order,
@@ -68,13 +69,16 @@ def restore_particles(lattice, d) -> None:
     """The particles of a state dict ``d`` on ``lattice`` (either solver): mapped where the
     saved run last mapped them (``mapped_centres``, absent from older states: the
     centres), then set at their saved centres, so the run goes on bit-identically whatever
-    its :class:`lbm.solids.MappingReuse` distance."""
+    its :class:`lbm.solids.MappingReuse` distance. The count of mappings goes on from the
+    saved one (``mappings``; older states: from the count before)."""
     lattice.mapping.forget()
+    mappings = int(d.get("mappings", lattice.mapping.mappings))
     rest = (d["vels"], d["omegas"], d["radii"])
     mapped = d.get("mapped_centres", d["centres"])
     if not np.array_equal(mapped, d["centres"]):
         lattice._set_particle_arrays(mapped, *rest)
     lattice._set_particle_arrays(d["centres"], *rest)
+    lattice.mapping.mappings = mappings
 
 
 def particles_to_lu(units, origin, positions, velocities, omegas, radii, shape, walls):
@@ -99,10 +103,29 @@ def particles_to_lu(units, origin, positions, velocities, omegas, radii, shape, 
     if n and not (rad > 0).all():
         raise ValueError("particle radii must be positive")
     rad_lu = units.length_to_lu(rad)
+    check_radii(rad_lu)
     check_periodic_reach(rad_lu, {a: length for a, length in zip("xy", shape[:2], strict=True)
                                   if a not in walls})
     return (units.length_to_lu(pos - origin) - 0.5, units.velocity_to_lu(vel),
             units.angular_velocity_to_lu(om), rad_lu)
+
+
+def body_force_to_lu(units, force_density_si):
+    """A uniform body force per unit volume (N/m^3, 3 finite numbers) in lattice units."""
+    force = np.asarray(force_density_si, dtype=np.float64)
+    if force.shape != (3,) or not np.isfinite(force).all():
+        raise ValueError(f"the body force must be 3 finite numbers (N/m^3), got {force!r}")
+    return units.force_to_lu(force * units.dx**3)
+
+
+def equilibrium_density(density_lu, shape):
+    """``density_lu`` broadcast to ``shape`` (nz, ny, nx), float64; ValueError unless every
+    value is finite and positive."""
+    rho = np.broadcast_to(np.asarray(density_lu, dtype=np.float64), shape)
+    if not (np.isfinite(rho).all() and (rho > 0.0).all()):
+        raise ValueError("the lattice density must be finite and positive everywhere "
+                         "(lattice units, reference 1)")
+    return rho
 
 
 def collide_stream(lattice, solids: bool, bulk, rect) -> None:
@@ -197,6 +220,7 @@ class FluidSolver(PlatenMotion):
         self.origin = np.asarray(origin, dtype=np.float64)
         self.precision = precision
         self.walls = _WALLS[walls]
+        speed_limit_u2(mach_limit)  # ValueError unless 0 < mach_limit <= 1
         self.mach_limit = float(mach_limit)
         self.collision = collision
         tau = units.tau
@@ -275,8 +299,7 @@ class FluidSolver(PlatenMotion):
 
     def set_body_force(self, force_density_si):
         """Uniform body force per unit volume, N/m^3, shape (3,)."""
-        u = self.units
-        self._body_force = u.force_to_lu(np.asarray(force_density_si, float) * u.dx**3)
+        self._body_force = body_force_to_lu(self.units, force_density_si)
 
     def set_equilibrium(self, density_lu, velocity_si):
         """Set every cell to equilibrium (Eq. 15).
@@ -285,7 +308,7 @@ class FluidSolver(PlatenMotion):
         (nz, ny, nx, 3) or broadcastable, m/s.
         """
         nx, ny, nz = self.shape
-        rho = np.broadcast_to(np.asarray(density_lu, float), (nz, ny, nx))
+        rho = equilibrium_density(density_lu, (nz, ny, nx))
         vel = np.broadcast_to(self.units.velocity_to_lu(np.asarray(velocity_si, float)),
                               (nz, ny, nx, 3))
         f = self._f if self.scheme == "pull" else np.empty((Q, nz, ny, nx),
@@ -293,6 +316,8 @@ class FluidSolver(PlatenMotion):
         set_equilibrium(f, np.ascontiguousarray(rho), np.ascontiguousarray(vel))
         if self.scheme == "aa":
             self._inplace.assign(f)
+        if self.walls and self.step_count == 0:
+            self._open_books()
 
     # ---- time stepping ---------------------------------------------------------------------
     def step(self, n=1):
@@ -318,6 +343,8 @@ class FluidSolver(PlatenMotion):
 
     def _step(self, n):
         for _ in range(n):
+            planned = self._plan_platen_step() if self.walls else None
+            cells = self.fluid_cells()   # those of this step, before a platen covers some
             t0 = time.perf_counter()
             if self.scheme == "aa":
                 collide_stream_in_place(self, self._bulk_box(), self._rect)
@@ -327,11 +354,11 @@ class FluidSolver(PlatenMotion):
             self.time_split["kernel"] += t1 - t0
             self._particle_force[self._src] = self._acc.sum(axis=0)
             if self.walls:
-                self._book_wall_step(self._wacc.sum(axis=0))
+                self._book_wall_step(self._wacc.sum(axis=0), planned)
             self.time_split["forces"] += time.perf_counter() - t1
             self.step_count += 1
             check_stats(self._stats, self.step_count, self.mach_limit, self._populations,
-                        self.fluid_cells())
+                        cells)
 
     # ---- results --------------------------------------------------------------------------
     def particle_forces_si(self):
@@ -423,6 +450,7 @@ class FluidSolver(PlatenMotion):
         d = {k.lstrip("_"): np.array(getattr(self, k), copy=True) for k in self._STATE_KEYS}
         d.update(zip(self._PARTICLE_KEYS, (a.copy() for a in self._particles_lu), strict=True))
         d["mapped_centres"] = self.mapping.mapped_centres(self._particles_lu[0])
+        d["mappings"] = np.array(self.mapping.mappings)
         d["eps"] = self._eps.copy()
         d["ids"] = numbered_as_given(self._ids, self._src)
         d["f"] = np.array(self._populations(), copy=True)

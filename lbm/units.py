@@ -65,6 +65,11 @@ class UnitConverter:
         _require_positive("nu", self.nu, "give the kinematic viscosity in m^2/s")
         _require_positive("rho", self.rho, "give the fluid density in kg/m^3")
         _require_positive("dt", self.dt, "give the time step in seconds")
+        if not self.tau > 0.5:
+            raise ValueError(f"dx={self.dx!r}, nu={self.nu!r}, dt={self.dt!r} give tau = "
+                             f"{self.tau!r}, not above 0.5 (Eq. 14: the lattice viscosity "
+                             "nu dt / dx^2 is too small); increase dt (or beta) or nu, or "
+                             "decrease dx")
 
     @classmethod
     def from_tau(cls, dx, nu, rho, tau):
@@ -82,18 +87,14 @@ class UnitConverter:
     def from_compressibility(cls, dx, nu, rho, beta):
         """Converter whose fluid compressibility is ``beta`` (1/Pa): ``dt = dx sqrt(beta rho / 3)``.
 
-        From Eq. (19), ``beta = 3 dt^2 / (rho dx^2)``. Raises ValueError if the resulting
-        ``tau`` (Eq. 14) is not above 0.5.
+        From Eq. (19), ``beta = 3 dt^2 / (rho dx^2)``. Raises ValueError (from the
+        constructor) if the resulting ``tau`` (Eq. 14) is not above 0.5.
         """
         _require_positive("beta", beta, "give the fluid compressibility in 1/Pa")
         _require_positive("rho", rho, "give the fluid density in kg/m^3")
         _require_positive("dx", dx, "give the lattice spacing in metres")
-        dt = dx * math.sqrt(beta * rho / 3.0)
-        units = cls(dx=float(dx), nu=float(nu), rho=float(rho), dt=dt)
-        if not units.tau > 0.5:
-            raise ValueError(f"beta={beta!r} gives tau={units.tau!r} <= 0.5; increase beta "
-                             "or dx, or decrease nu")
-        return units
+        return cls(dx=float(dx), nu=float(nu), rho=float(rho),
+                   dt=dx * math.sqrt(beta * rho / 3.0))
 
     # ---- derived scales -------------------------------------------------------------------
     @property

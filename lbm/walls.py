@@ -79,15 +79,23 @@ def fluid_rectangle(platens_lu, shape, xwall=True):
     j0, j1 = math.floor(ymin) + 1, math.ceil(ymax) - 1
     if not xwall:
         i0, i1 = 0, nx - 1
-    elif not (1 <= i0 and i1 <= nx - 2 and i0 < i1):
-        raise ValueError(f"x platens at cells {xmin:.3f}, {xmax:.3f} must keep at least one "
-                         f"cell behind each platen inside the box of nx={nx} cells; "
-                         "enlarge the box or move the platens inwards")
-    if not (1 <= j0 and j1 <= ny - 2 and j0 < j1):
-        raise ValueError(f"y platens at cells {ymin:.3f}, {ymax:.3f} must keep at least one "
-                         f"cell behind each platen inside the box of ny={ny} cells; "
-                         "enlarge the box or move the platens inwards")
+    else:
+        _check_fluid_range("x", xmin, xmax, i0, i1, nx)
+    _check_fluid_range("y", ymin, ymax, j0, j1, ny)
     return np.array([i0, i1, j0, j1], dtype=np.int64)
+
+
+def _check_fluid_range(axis, lo, hi, first, last, n):
+    """ValueError unless the fluid cells ``first..last`` between the platens at ``lo``,
+    ``hi`` (cells) of one axis are at least two and leave a cell behind each platen in the
+    box of ``n`` cells."""
+    if first >= last:
+        raise ValueError(f"{axis} platens at cells {lo:.3f}, {hi:.3f} leave fewer than two "
+                         "fluid cells between them; stop the test before they close")
+    if not (1 <= first and last <= n - 2):
+        raise ValueError(f"{axis} platens at cells {lo:.3f}, {hi:.3f} must keep at least "
+                         f"one cell behind each platen inside the box of n{axis}={n} cells; "
+                         "enlarge the box or move the platens inwards")
 
 
 def strip_offsets(platens_lu, rect):
@@ -460,7 +468,9 @@ def refill_cell(f, eps, z, y, x, ys, xs, ux, uy, rho_pore):
     at the crossing step itself (sigma_c 50 Pa; continuous now). The larger drop that
     followed within 20 steps came from the particles' lattice fluid next to the platen,
     emptied by the moving-wall term before :func:`wall_normal_velocities` (docs/status.md).
-    Returns the mass added.
+    Returns the mass added: the density of the populations as stored (in fp32 the rounded
+    ones; booking the density asked for instead moved the fluid mass by up to 7e-8 per
+    refill).
     """
     rho = cell_density(f, z, ys, xs)
     if rho_pore == rho_pore:
@@ -470,7 +480,7 @@ def refill_cell(f, eps, z, y, x, ys, xs, ux, uy, rho_pore):
     for q in range(Q):
         eu = E[q, 0] * ux + E[q, 1] * uy
         f[q, z, y, x] = W[q] * (rho - 1.0 + rho * (3.0 * eu + 4.5 * eu * eu - 1.5 * usq))
-    return rho
+    return cell_density(f, z, y, x)
 
 
 @njit(cache=True)

@@ -639,13 +639,29 @@ def slot1_runs(epsf, idsf, e0, n, scratch):
 @njit(inline="always", **OPT)
 def _lever_x(rx0, k):
     """``r_x`` of the cell ``k`` cells after the first of a run, ``rx0 + k``, in the type of
-    ``rx0`` (the first cell's minimum image: the cells a particle covers are within ``R +
-    sqrt(3)/2`` of its centre, less than half a periodic length, which
-    :func:`lbm.solids.check_periodic_reach` makes sure of, so no run crosses the half period).
+    ``rx0`` (the first cell's minimum image; past the half period see :func:`_wrap_start`).
     ``k`` is converted from int32: AVX2 has no vector conversion of int64 to float, and the
     scalar conversions per lane had cost more than the rest of the run loops (fp32 force sums
     over one 160-cell run: 1.9 -> 1.4 ns per cell)."""
     return rx0 + typed(np.int32(k), rx0)
+
+
+@njit(inline="always", **OPT)
+def _wrap_start(rx0, x, end, period_x):
+    """The first cell of the run ``x <= i < end`` whose lever arm ``rx0 + (i - x)`` (``rx0``
+    the first cell's minimum image, float64) is past half the periodic length ``period_x``
+    along x, where the minimum image is ``period_x`` less; ``end`` if none, or if x is not
+    periodic (``period_x`` 0).
+
+    Such a run is rare: :func:`lbm.solids.check_periodic_reach` keeps a sphere's reach below
+    half the period, but a sphere more than ``nx - 1`` cells across covers whole rows (the
+    ``drag`` case at 6 cells per diameter and solid fraction 0.216: 8-cell box), and a row's
+    run then goes round the box. The run loops take ``rx0 + (i - x)`` throughout, for speed;
+    their callers correct the cells from here on (a review found the torque on a spinning
+    sphere 8x too large, and a spurious force, on a 10-cell periodic row it covered)."""
+    if period_x <= 0.0:
+        return end
+    return min(end, x + int(np.floor(0.5 * period_x - rx0)) + 1)
 
 
 @njit(**ROW)
@@ -699,11 +715,13 @@ def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, per
         p = scratch[uint64(RUN_KEY + r)]
         x, end = scratch[uint64(RUN_START + r)], scratch[uint64(RUN_START + r + 1)]
         rx0 = ux = uy = uz = ky = kz = 0.0  # U = (ux, uy + ky r_x, uz + kz r_x)
+        wrap = end
         if p >= 0:
             rx0, ry, rz = _min_image(xb + x - centres[p, 0], y - centres[p, 1],
                                      z - centres[p, 2], period, iperiod)
             ux, uy, uz = rigid_velocity(vels, omegas, p, 0.0, ry, rz)  # U at r_x = 0
             ky, kz = omegas[p, 2], -omegas[p, 1]
+            wrap = _wrap_start(rx0, x, end, period[0])
         rx0, ux, uy, uz, ky, kz = (typed(rx0, ob), typed(ux, ob), typed(uy, ob),
                                    typed(uz, ob), typed(ky, ob), typed(kz, ob))
         for i in range(x, end):
@@ -711,6 +729,9 @@ def solid_block(epsf, idsf, e0, vol, n, xb, y, z, tm, centres, vels, omegas, per
             ob[uint64(R_V1 * S + i)] = ux
             ob[uint64((R_V1 + 1) * S + i)] = uy + ky * rx
             ob[uint64((R_V1 + 2) * S + i)] = uz + kz * rx
+        for i in range(wrap, end):  # past the half period: r_x is a period less
+            ob[uint64((R_V1 + 1) * S + i)] -= ky * typed(period[0], ob)
+            ob[uint64((R_V1 + 2) * S + i)] -= kz * typed(period[0], ob)
     m = second_slot_cells(epsf, vol + e0, n, scratch)
     for k in range(m):
         i = scratch[uint64(k)]
@@ -769,20 +790,22 @@ def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, period, iperiod, a
         if p >= 0 and x < end:
             rx0, ry, rz = _min_image(xb + x - centres[p, 0], y - centres[p, 1],
                                      z - centres[p, 2], period, iperiod)
+            wrap = _wrap_start(rx0, x, end, period[0])
             rx0, ry, rz = typed(rx0, ob), typed(ry, ob), typed(rz, ob)
             zero = typed(0.0, ob)
             sx = sy = sz = qy = qz = zero
             for i in range(x, end):
                 rx = _lever_x(rx0, i - x)
-                br = ob[uint64(R_B1 * S + i)] * ob[uint64(R_RHO * S + i)]
-                fx = br * (ob[uint64(R_UX * S + i)] - ob[uint64(R_V1 * S + i)])
-                fy = br * (ob[uint64(R_UY * S + i)] - ob[uint64((R_V1 + 1) * S + i)])
-                fz = br * (ob[uint64(R_UZ * S + i)] - ob[uint64((R_V1 + 2) * S + i)])
+                fx, fy, fz = _slot1_force(ob, i)
                 sx += fx
                 sy += fy
                 sz += fz
                 qy += rx * fy
                 qz += rx * fz
+            for i in range(wrap, end):  # past the half period: r_x is a period less
+                fx, fy, fz = _slot1_force(ob, i)
+                qy -= typed(period[0], ob) * fy
+                qz -= typed(period[0], ob) * fz
             tx, ty, tz = ry * sz - rz * sy, rz * sx - qz, qy - ry * sx
             _add6(acc, chunk, p, sx, sy, sz, tx, ty, tz)
     for k in range(m):
@@ -798,6 +821,15 @@ def force_block(ob, idsf, e0, vol, x0, x1, xb, y, z, centres, period, iperiod, a
                         np.float64(ob[uint64(R_UZ * S + i)]), np.float64(ob[uint64(R_V2 * S + i)]),
                         np.float64(ob[uint64((R_V2 + 1) * S + i)]),
                         np.float64(ob[uint64((R_V2 + 2) * S + i)]), rx, ry, rz)
+
+
+@njit(inline="always", **OPT)
+def _slot1_force(ob, i):
+    """Eq. (23) of the first slot of column ``i`` of the row buffer: ``B_1 rho (u - U_1)``."""
+    br = ob[uint64(R_B1 * S + i)] * ob[uint64(R_RHO * S + i)]
+    return (br * (ob[uint64(R_UX * S + i)] - ob[uint64(R_V1 * S + i)]),
+            br * (ob[uint64(R_UY * S + i)] - ob[uint64((R_V1 + 1) * S + i)]),
+            br * (ob[uint64(R_UZ * S + i)] - ob[uint64((R_V1 + 2) * S + i)]))
 
 
 @njit(inline="always", **OPT)

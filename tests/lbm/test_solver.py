@@ -137,6 +137,19 @@ def test_mach_limit_is_enforced():
 def test_invalid_configuration_is_rejected_with_the_fix():
     with pytest.raises(ValueError, match="precision"):
         FluidSolver((8, 8, 4), UNITS, precision="fp16")
+    for limit in (float("nan"), -0.3, 0.0, 1.5):
+        with pytest.raises(ValueError, match=r"mach_limit .* must lie in \(0, 1\]"):
+            FluidSolver((8, 8, 4), UNITS, mach_limit=limit)
+    s = FluidSolver((8, 8, 4), UNITS, walls=False)
+    s.mach_limit = float("nan")                   # as coupler.fluid sets it: checked at the step
+    with pytest.raises(ValueError, match="mach_limit"):
+        s.step(1)
+    for force in (1.0, np.zeros(2), np.array([0.0, np.nan, 0.0])):
+        with pytest.raises(ValueError, match="body force must be 3 finite numbers"):
+            s.set_body_force(force)
+    for density in (0.0, -1.0, np.nan):
+        with pytest.raises(ValueError, match="density must be finite and positive"):
+            s.set_equilibrium(density, 0.0)
     with pytest.raises(ValueError, match="x-min < x-max"):
         PlatenState(position=np.array([2.0, 1.0, 0.0, 1.0]), velocity=np.zeros(4))
     with pytest.raises(ValueError, match="position"):
@@ -155,6 +168,76 @@ def test_a_sphere_that_reaches_its_own_periodic_image_is_refused():
     with pytest.raises(ValueError, match="along y"):
         s.set_particles(*at_rest, np.array([4.2 * DX]))
     FluidSolver((10, 10, 6), UNITS, walls="xy").set_particles(*at_rest, np.array([4.5 * DX]))
+
+
+@pytest.mark.parametrize("scheme", ["aa", "pull"])
+def test_a_sphere_covering_whole_periodic_rows_gets_the_torque_of_its_shifted_copy(scheme):
+    """A sphere more than nx - 1 cells across covers whole periodic rows, whose runs of
+    cells go past the half period (lbm.kernels.rows._wrap_start). Invariant: the same
+    sphere moved by half the box, with the same covering fractions rolled along, gets the
+    same force and torque. Before the correction a spinning one read T_z -77.6 against
+    -9.38 and a spurious force (the review of 2026-12-22). Tolerance: rounding, 1e-12 of
+    |T|, 1e-12 |T| / R of the force."""
+    units = UnitConverter.from_tau(dx=1.0, nu=1.0 / 6.0, rho=1.0, tau=1.0)
+    results = []
+    for cx in (4.5, 9.5):
+        s = FluidSolver((10, 12, 12), units, walls=False, scheme=scheme)
+        s.set_particles(np.array([[cx + 0.5, 6.5, 6.5]]), np.zeros((1, 3)),
+                        np.array([[0.0, 0.0, 0.02]]), np.array([4.13]))
+        assert (s.solid_fraction() > 0).all(axis=-1).sum() == 9   # rows covered end to end
+        s.step(5)
+        results.append((s.particle_forces_si()[0], s.particle_torques_si()[0]))
+    (f0, t0), (f1, t1) = results
+    scale = np.abs(t0).max()
+    assert scale > 1.0
+    np.testing.assert_allclose(t1, t0, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(f1, f0, rtol=0, atol=1e-12 * scale / 4.13)
+
+
+def test_spheres_below_one_cell_or_of_infinite_radius_are_refused():
+    """The mapped volume is off by 3.5% at a radius of 1 cell and by all of it at 0.5 on a
+    node (lbm.solids.MIN_RADIUS_CELLS); an infinite radius had failed inside numba."""
+    at_rest = (np.full((1, 3), 8 * DX), np.zeros((1, 3)), np.zeros((1, 3)))
+    s = FluidSolver((16, 16, 16), UNITS)
+    with pytest.raises(ValueError, match="below the 1 cell"):
+        s.set_particles(*at_rest, np.array([0.9 * DX]))
+    with pytest.raises(ValueError, match="finite"):
+        s.set_particles(*at_rest, np.array([np.inf]))
+    s.set_particles(*at_rest, np.array([1.0 * DX]))
+
+
+def test_the_instability_message_names_a_cell_the_platen_covered_in_that_step():
+    """A cell next to the x-min platen moves towards it at Mach 0.6 and the platen covers it
+    in the same step: the message names that cell, among the cells of the step (it had
+    searched the rectangle after the platen moved and named its neighbour, at Mach 0.14)."""
+    s = FluidSolver((16, 12, 4), UNITS, mach_limit=0.3)
+    s.set_platens(PlatenState(position=np.array([2.45, 14.5, 1.2, 10.8]) * DX,
+                              velocity=UNITS.velocity_to_si(np.array([0.1, 0.0, 0.0, 0.0]))))
+    velocity = np.zeros((4, 12, 16, 3))
+    velocity[2, 6, 2, 0] = UNITS.velocity_to_si(-0.6 * np.sqrt(1.0 / 3.0))
+    s.set_equilibrium(1.0, velocity)
+    with pytest.raises(LatticeInstability, match=r"at cell \(z, y, x\)=\(2, 6, 2\)"):
+        s.step(1)
+    assert s.fluid_edges()[0] == 3                 # the platen did cover it
+
+
+def test_the_count_of_mappings_goes_on_across_a_restart():
+    s = _solver()
+    s.step(2)
+    for _ in range(3):
+        s.set_particles(*_particles_of(s))
+    saved = s.state()
+    t = _solver()
+    t.load_state(saved)
+    assert t.mapping.mappings == s.mapping.mappings == 4
+
+
+def _particles_of(solver):
+    """The SI particle arrays of ``solver`` as :meth:`set_particles` takes them."""
+    centres, vels, omegas, radii = solver._particles_lu
+    u = solver.units
+    return (u.length_to_si(centres + 0.5) + solver.origin, u.velocity_to_si(vels),
+            u.angular_velocity_to_si(omegas), u.length_to_si(radii))
 
 
 def test_fully_periodic_solver_conserves_total_mass_with_moving_sphere():

@@ -66,6 +66,11 @@ def test_tau_at_or_below_half_is_rejected_with_the_fix(tau):
         UnitConverter.from_tau(tau=tau, **TABLE1)
 
 
+def test_the_constructor_refuses_scales_that_round_tau_to_one_half():
+    with pytest.raises(ValueError, match="tau = 0.5, not above 0.5"):
+        UnitConverter(dx=1.0, nu=1e-18, rho=1.0, dt=1.0)
+
+
 def test_nonpositive_inputs_are_rejected_by_name():
     with pytest.raises(ValueError, match="dx"):
         UnitConverter.from_tau(dx=0.0, nu=1e-6, rho=1000.0, tau=1.0)

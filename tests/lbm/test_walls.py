@@ -74,6 +74,75 @@ def test_corner_cells_see_both_platens():
 def test_fluid_rectangle_rejects_platens_at_the_box_edge():
     with pytest.raises(ValueError, match="platens"):
         fluid_rectangle([-0.3, 10.0, 2.0, 8.0], (12, 12, 3))
+    with pytest.raises(ValueError, match="fewer than two fluid cells"):
+        fluid_rectangle([5.1, 5.9, 2.0, 8.0], (12, 12, 3))
+
+
+def test_a_box_too_small_for_platens_is_refused_at_construction():
+    with pytest.raises(ValueError, match="platens along x need at least 4 cells"):
+        FluidSolver((3, 8, 4), UNITS)
+    FluidSolver((3, 8, 4), UNITS, walls="y")
+
+
+def test_closing_platens_stop_the_step_before_it_changes_the_lattice():
+    """Platens that would leave fewer than two fluid cells raise before the step: the
+    populations, the step count and the platens are those before it (the error used to come
+    after the kernels had stepped the populations)."""
+    dx = UNITS.dx
+    s = FluidSolver((16, 12, 4), UNITS)
+    s.set_platens(PlatenState(position=np.array([5.55, 9.45, 1.2, 10.8]) * dx,
+                              velocity=UNITS.velocity_to_si(np.array([0.1, -0.1, 0.0, 0.0]))))
+    with pytest.raises(ValueError, match="fewer than two fluid cells"):
+        for _ in range(20):
+            before, count, where = s.state()["f"], s.step_count, s.platen_positions_si()
+            s.step(1)
+    assert count == 9                              # 1.0 - 2 x 0.1 x 9 cells of fluid left
+    np.testing.assert_array_equal(s.state()["f"], before)
+    assert s.step_count == count
+    np.testing.assert_array_equal(s.platen_positions_si(), where)
+
+
+def test_a_platen_faster_than_the_mach_limit_is_refused():
+    s = FluidSolver((16, 12, 4), UNITS, mach_limit=0.1)
+    fast = np.array([0.06, 0.0, 0.0, 0.0])          # cells per step; the limit is 0.1 c_s
+    with pytest.raises(ValueError, match="0.06 cells per step, above the fluid's limit"):
+        s.set_platens(PlatenState(position=np.array([1.2, 14.8, 1.2, 10.8]) * UNITS.dx,
+                                  velocity=UNITS.velocity_to_si(fast)))
+    s.set_platens(PlatenState(position=np.array([1.2, 14.8, 1.2, 10.8]) * UNITS.dx,
+                              velocity=UNITS.velocity_to_si(fast / 2)))
+
+
+@pytest.mark.parametrize("precision", ["fp64", "fp32"])
+def test_refilled_cells_are_booked_as_stored(precision):
+    """Platens moved out by two cells refill 2 columns and 2 rows: the fluid mass is kept
+    to fp64 rounding (1e-14 relative) in both precisions; in fp32 the books had taken the
+    density asked for, not the rounded populations stored (1.7e-12 relative here)."""
+    rng = np.random.default_rng(1)
+    s = FluidSolver((24, 22, 5), UNITS, precision=precision)
+    s.set_equilibrium(1.0 + 0.01 * rng.standard_normal((5, 22, 24)), 0.0)
+    s.set_platens(PlatenState(position=np.array([5.2, 19.1, 5.3, 17.2]) * UNITS.dx,
+                              velocity=np.zeros(4)))
+    s.step(3)
+    mass = s.fluid_mass_lu()
+    s.set_platens(PlatenState(position=np.array([3.2, 21.1, 3.3, 19.2]) * UNITS.dx,
+                              velocity=np.zeros(4)))
+    assert abs(s.fluid_mass_lu() / mass - 1.0) < 1e-14
+
+
+def test_the_books_open_at_the_fluid_between_the_platens_in_either_order():
+    """Before the first step the fluid mass is rho times the volume between the platens,
+    corners counted once, whether the density is set before or after the platens."""
+    platens = PlatenState(position=np.array([2.3, 17.6, 2.8, 17.1]) * UNITS.dx,
+                          velocity=np.zeros(4))
+    for platens_first in (True, False):
+        s = FluidSolver((20, 20, 4), UNITS)
+        if platens_first:
+            s.set_platens(platens)
+        s.set_equilibrium(1.01, 0.0)
+        if not platens_first:
+            s.set_platens(platens)
+        volume_lu = s.pore_volume_si() / UNITS.dx**3
+        assert s.fluid_mass_lu() == pytest.approx(1.01 * volume_lu, rel=1e-14)
 
 
 PORE, SQUEEZED = 1.0 + 2.0**-13, 1.0 + 2.0**-10
