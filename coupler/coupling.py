@@ -117,6 +117,10 @@ class CoupledStepper:
         self.last_forces = None
         """(N, 3) hydrodynamic forces (N) of the last step, in the order of
         ``last_positions``."""
+        self.last_velocities = self.last_radii = None
+        """(N, 3) velocities (m/s) and (N,) radii (m) of the particles the last step mapped,
+        in the order of ``last_positions`` (not kept by a checkpoint: a sample follows a
+        step)."""
 
     def step(self, platen_state, control=None, advance=None) -> None:
         """One LBM step and its DEM substeps.
@@ -149,6 +153,7 @@ class CoupledStepper:
         forces[:, 2] = 0.0  # monolayer: no out-of-plane force ...
         torques[:, :2] = 0.0  # ... and no in-plane torque
         self.last_positions, self.last_forces = positions, forces
+        self.last_velocities, self.last_radii = velocities, radii
         if lmp.ranks > 1:   # the full (rank-summed) force of every particle, to its owner
             lmp.set_hydrodynamics_by_id(np.arange(1, len(forces) + 1), forces, torques,
                                         missing="ignore")

@@ -121,6 +121,19 @@ def inertial_number(shear_rate: float, diameter: float, density: float, pressure
     return abs(shear_rate) * diameter * np.sqrt(density / pressure) if pressure > 0 else np.inf
 
 
+def particle_reynolds(velocities: np.ndarray | None, radii: np.ndarray | None,
+                      viscosity: float) -> float:
+    """The largest particle Reynolds number ``|v| d / nu`` (``d = 2 R``, kinematic viscosity
+    ``nu``, m^2/s) of particles moving at ``velocities`` (N, 3) m/s; 0 without particles or
+    before the first step (None). The particle speed is taken in the lab frame, where the
+    pore fluid of an undrained specimen is on average at rest: the scale of the slip
+    Reynolds number of the paper's "keep the Reynolds number low" (Section 3)."""
+    if velocities is None or len(velocities) == 0:
+        return 0.0
+    speed = np.sqrt((np.asarray(velocities) ** 2).sum(axis=1))
+    return float((speed * 2.0 * np.asarray(radii)).max() / viscosity)
+
+
 def platen_velocity_for(
     inertial: float, diameter: float, density: float, pressure: float, height: float,
     sides_at_rest: bool = False,

@@ -47,7 +47,7 @@ from coupler.output import (
 from coupler.platens import NAMES
 from coupler.plots import plot_result
 from coupler.prepare import load_specimen
-from coupler.stress import platen_velocity_for, seepage_stress
+from coupler.stress import particle_reynolds, platen_velocity_for, seepage_stress
 from coupler.threading_layer import running_layer
 from coupler.vtk import clear_snapshots
 
@@ -110,6 +110,8 @@ def fluid_columns(run: CoupledRun) -> dict[str, float]:
     row["seepage_q"] = 0.5 * (row["seepage_syy"] - row["seepage_sxx"])
     for n, edge in zip(NAMES, run.solver.fluid_edges(), strict=True):
         row[f"lattice_edge_{n}"] = float(edge)
+    row["reynolds_particle"] = particle_reynolds(run.stepper.last_velocities,
+                                                 run.stepper.last_radii, run.units.nu)
     for key, value in run.stepper.timer.split().items():
         row[f"seconds_{key}"] = value
     return row
@@ -249,6 +251,7 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
             first = progress.get("first")
             confining = ConfiningMonitor(sigma_c + run.initial_pore_pressure, sigma_c,
                                          **progress.get("confining", {}))
+            reynolds_max = progress.get("reynolds_particle_max", 0.0)
             schedule = sample_strains(b.sample_strain, b.axial_strain_final, b.snapshot_strains)
             # continued: the next strain of this configuration's list (a restart may have
             # changed it) after the last sample; an older checkpoint kept only its own next
@@ -267,6 +270,7 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
                     if recorder.snapshots_written > before:
                         h5.write_fluid_field(fluid_midplane(run), row["axial_strain"])
                     samples += 1
+                    reynolds_max = max(reynolds_max, row["reynolds_particle"])
                     confining.close_interval()
                     first = first or {k: row[k] for k in ("pore_pressure", "p", "q")}
                     last_sample, next_sample = strain, next_sample_strain(schedule, strain)
@@ -285,7 +289,8 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
                                           "snapshots": recorder.snapshots_written,
                                           "snapshot_strain": recorder.snapshot_strain,
                                           "first": first, "ranks": ranks,
-                                          "confining": confining.state()})
+                                          "confining": confining.state(),
+                                          "reynolds_particle_max": reynolds_max})
                 if signum:
                     recorder.close()
                     raise RunInterrupted(
@@ -305,6 +310,7 @@ def run_undrained_biaxial(config: Config, restart: bool = False,
             summary = _summary(config, run, first, last, beta, specimen_attrs,
                                time.perf_counter() - wall_start, out)
             summary["confining_stress_error_max"] = confining.worst
+            summary["reynolds_particle_max"] = reynolds_max
             summary["confining_stress_asymmetry_max"] = confining.asymmetry
             h5.write_particles(recorder.last_particles)
             h5.write_walls(NAMES, list(platens.walls))

@@ -95,7 +95,8 @@ def check_kill_and_restart(base, tmp_path, ranks: int) -> None:
     kill_after_first_checkpoint(killed, tmp_path / "killed.toml", ranks)
     resumed = run_biaxial(killed, tmp_path / "resumed.toml", ranks, "--restart")
     assert resumed["lbm_steps"] == reference["lbm_steps"]
-    for key in ("p_final", "q_final", "pore_pressure_final", "confining_stress_error_max"):
+    for key in ("p_final", "q_final", "pore_pressure_final", "confining_stress_error_max",
+                "reynolds_particle_max"):
         assert resumed[key] == pytest.approx(reference[key], rel=1e-3), key
     assert resumed["confining_stress_asymmetry_max"] == pytest.approx(   # in sigma_c
         reference["confining_stress_asymmetry_max"], abs=5e-4)

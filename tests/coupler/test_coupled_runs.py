@@ -89,7 +89,7 @@ def test_undrained_biaxial_conserves_fluid_mass_and_raises_pore_pressure(prepare
                 "stress_agreement_rel", "inertial_number", "wall_clock_s", "output", "beta",
                 "B", "pore_pressure_initial", "pore_pressure_final", "lbm_steps",
                 "step_time_split", "confining_stress_error_max",
-                "pressure_in_particles_final"):
+                "pressure_in_particles_final", "reynolds_particle_max"):
         assert key in s
     assert math.isfinite(s["pressure_in_particles_final"])
     # the side pair's interval means stay within half of sigma_c of their target at
@@ -124,6 +124,11 @@ def test_undrained_biaxial_conserves_fluid_mass_and_raises_pore_pressure(prepare
         # the fluid is introduced at rest (no force on the skeleton), then loads it
         seepage = ts["seepage_q"][...]
         assert seepage[0] == 0.0 and np.all(np.isfinite(seepage)) and np.any(seepage != 0.0)
+        # the particle Reynolds number: 0 before the first step, then positive; the summary
+        # holds the largest sample's
+        reynolds = ts["reynolds_particle"][...]
+        assert reynolds[0] == 0.0 and np.all(reynolds[1:] > 0.0)
+        assert s["reynolds_particle_max"] == reynolds.max()
 
 
 def test_fp32_lattice_gives_the_undrained_response_of_the_fp64_one(prepared, tmp_path):

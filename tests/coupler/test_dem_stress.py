@@ -12,6 +12,7 @@ from coupler.stress import (
     deviatoric_strain_rate_grid,
     inertial_number,
     p_q,
+    particle_reynolds,
     particle_stresses,
     platen_velocity_for,
     principal,
@@ -68,6 +69,12 @@ def test_platen_velocity_gives_the_requested_inertial_number():
     v = platen_velocity_for(target, d, rho, p, height, sides_at_rest=True)
     shear_rate = 2.0 * v / height  # drained start: eps_yy = 2 V/H, eps_xx = 0
     assert inertial_number(shear_rate, d, rho, p) == pytest.approx(target, rel=1e-12)
+
+
+def test_particle_reynolds_is_the_largest_speed_times_diameter_over_viscosity():
+    velocities = np.array([[3.0, 4.0, 0.0], [0.0, 0.0, 1.0]])   # speeds 5 and 1 m/s
+    assert particle_reynolds(velocities, np.array([0.5, 2.0]), 2.0) == 2.5   # 5 x 1 / 2
+    assert particle_reynolds(None, None, 1e-6) == 0.0
 
 
 def test_deviatoric_strain_rate_of_simple_shear_is_the_shear_rate():
