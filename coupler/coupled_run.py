@@ -86,7 +86,11 @@ class CoupledRun:
         """One LBM step with its DEM substeps; the platens see particle + fluid force.
 
         Platen speeds are re-chosen every ``control_every`` LBM steps (about ``[coupling]
-        control_steps`` DEM steps) and held in between.
+        control_steps`` DEM steps) and held in between. They are chosen after the lattice
+        step, from its fluid force, so the lattice runs the step after a re-choice at the
+        speeds before it; its platen positions come from the DEM at every step, so the
+        fluid's platens trail the DEM's by at most one LBM step of travel, which does not
+        add up (V_N dt / dx = 4e-4 cells on the demo, a review of 2026-12-22).
         """
         platens = self.dem.platens
         control = self.solver.step_count % self.control_every == 0

@@ -223,6 +223,14 @@ def servo_stiffness_factor(config: Config, units: UnitConverter, platens: Platen
     the smaller span of the specimen as created (``width0``, ``height0``) as ``W`` (the
     stiffer direction): one constant for the whole run, which a restart computes again
     from the checkpointed spans to the same value.
+
+    The servo itself is tuned for the whole specimen, ``K^n L / W`` (:mod:`coupler.platens`),
+    against which this factor would be ``1 + k_fluid W / (K^n L)``, ``W / d`` times more in
+    its second term (4.2x slower a loop on the demo at beta 2.4e-5). Measured on the demo
+    specimen (beta 2.4e-5, 2026-12-22), largest interval mean of the side pair's departure
+    from sigma_c: at I = 1e-2 to 1% strain 0.35 with this factor against 0.74 with that one;
+    at I = 1e-3 to 0.3%, 0.030 against 0.110 (p' and q within 1%). So the row of contacts
+    stays: the faster loop holds the confining stress better.
     """
     s = config.specimen
     d_mean = 0.5 * (s.min_diameter + s.max_diameter)
