@@ -143,13 +143,15 @@ def draw_comparison(cv: Result, coupled: dict, out_dir: Path) -> list[Path]:
     runs = {"DEM-CV": cv, **{f"DEM-LBM beta={b:.3g}": r for b, r in coupled.items()}}
     snaps = {name: r.snapshots[-1] for name, r in runs.items() if r.snapshots}
     if snaps:
-        fig, axes = plt.subplots(2, len(snaps), figsize=(5.5 * len(snaps), 10), squeeze=False)
+        fig, axes = plt.subplots(3, len(snaps), figsize=(5.5 * len(snaps), 15), squeeze=False)
         for k, (name, snap) in enumerate(snaps.items()):
             draw_velocity_field(axes[0, k], snap)
-            draw_particle_stress(axes[1, k], snap)
+            draw_velocity_field(axes[1, k], snap, non_affine=True)
+            draw_particle_stress(axes[2, k], snap)
             strain = 100 * float(snap.get("axial_strain", np.nan))
-            axes[0, k].set_title(f"{name}\nvelocity fluctuations, {strain:.1f}% (Fig. 8)")
-            axes[1, k].set_title(f"{name}\nparticle stress, {strain:.1f}% (Fig. 9)")
+            axes[0, k].set_title(f"{name}\nparticle velocity, {strain:.1f}% (Fig. 8)")
+            axes[1, k].set_title(f"{name}\nvelocity minus the affine field, {strain:.1f}%")
+            axes[2, k].set_title(f"{name}\nparticle stress, {strain:.1f}% (Fig. 9)")
         fig.tight_layout()
         paths.append(out_dir / "compare_fields.png")
         fig.savefig(paths[-1], dpi=110)

@@ -3,8 +3,10 @@
 * ``stress_path.png``      q vs p' (Eqs. 27-28), a marker every 0.5 % axial strain (Fig. 5a, 6)
 * ``stress_ratio.png``     q/p' vs axial strain (Fig. 5b, 7)
 * ``volumetric_strain.png`` volumetric vs axial strain (drained runs)
-* ``velocity_<e>.png``     particle velocity fluctuations (non-affine part) at the snapshot
-                           nearest 10 % strain, over the local deviatoric strain rate (Fig. 8)
+* ``velocity_<e>.png``     particle velocity vectors at the snapshot nearest 10 % strain,
+                           over the local deviatoric strain rate (Fig. 8)
+* ``velocity_fluctuations_<e>.png`` the same with the velocities less the least-squares
+                           affine field (the non-affine part, where the bands stand out)
 * ``particle_stress_<e>.png`` particle stresses (Eq. 9) at that snapshot with the shear-band
                            contour of the same strain-rate field (Fig. 9)
 * :func:`plot_bvalue`: wall fluid stress vs time and B vs fluid compressibility (Fig. 4)
@@ -18,6 +20,7 @@ a figure.
 from __future__ import annotations
 
 import glob
+from functools import partial
 from pathlib import Path
 
 import h5py
@@ -102,16 +105,20 @@ def _band_contour(ax, xc, yc, rate, scale: float) -> None:
         ax.contour(xc * scale, yc * scale, rate, levels=[level], colors="k", linewidths=1.2)
 
 
-def draw_velocity_field(ax, snap: dict) -> None:
-    """Non-affine velocity vectors over the deviatoric strain-rate field (1/s), Fig. 8."""
+def draw_velocity_field(ax, snap: dict, non_affine: bool = False) -> None:
+    """The particles' velocity vectors, as the paper's Fig. 8 draws them (``non_affine``:
+    their departure from the least-squares affine field, :func:`non_affine_velocities`,
+    where the bands stand out), over the deviatoric strain-rate field (1/s) and its band
+    contour."""
     bounds = _bounds(snap)
     xc, yc, rate = _shear_field(snap, bounds)
     um = 1e6
     mesh = ax.pcolormesh(xc * um, yc * um, rate, shading="auto", cmap="Greys", alpha=0.6)
     plt.colorbar(mesh, ax=ax, label="deviatoric strain rate (1/s)")
-    fluct = non_affine_velocities(snap["positions"], snap["velocities"])
-    ax.quiver(snap["positions"][:, 0] * um, snap["positions"][:, 1] * um, fluct[:, 0],
-              fluct[:, 1], color="tab:blue", angles="xy", width=0.002)
+    v = (non_affine_velocities(snap["positions"], snap["velocities"]) if non_affine
+         else snap["velocities"][:, :2])
+    ax.quiver(snap["positions"][:, 0] * um, snap["positions"][:, 1] * um, v[:, 0], v[:, 1],
+              color="tab:blue", angles="xy", width=0.002)
     _band_contour(ax, xc, yc, rate, um)
     ax.set_aspect("equal")
     ax.set_xlabel("x (um)")
@@ -180,7 +187,9 @@ def plot_result(path) -> list[Path]:
             fig, ax = plt.subplots(figsize=(5, 4))
             draw_volumetric_strain(ax, result)
             written.append(_save(fig, Path(f"{stem}_volumetric_strain.png")))
-    fields = (("velocity", draw_velocity_field), ("particle_stress", draw_particle_stress))
+    fields = (("velocity", draw_velocity_field),
+              ("velocity_fluctuations", partial(draw_velocity_field, non_affine=True)),
+              ("particle_stress", draw_particle_stress))
     for name, _ in fields:
         for stale in path.parent.glob(f"{glob.escape(stem.name)}_{name}_*pct.png"):
             stale.unlink()

@@ -98,7 +98,8 @@ def test_result_file_layout_is_readable(sheared_cv):
 def test_figures_and_vtk_files_are_written(sheared_cv):
     config, summary = sheared_cv
     names = {p.split("/")[-1] for p in summary["figures"]}
-    for stem in ("stress_path", "stress_ratio", "velocity", "particle_stress"):
+    for stem in ("stress_path", "stress_ratio", "velocity", "velocity_fluctuations",
+                 "particle_stress"):
         assert any(stem in name for name in names), stem
     vtk = sorted((config.run.path / "vtk_cv").glob("*.vtk"))
     assert len(vtk) == len(config.biaxial.snapshot_strains)
