@@ -117,6 +117,15 @@ def reusable(path: Path, specimen_created: str, config: Config, sections) -> boo
             and record.matches(specimen_created, config, sections))
 
 
+def coupled_label(beta: float, result: Result) -> str:
+    """The legend of a coupled run: its compressibility and, where the specimen's B-value
+    test measured one (the summary's ``B``), Skempton's B, by which the paper labels its
+    curves (Figs. 5-10)."""
+    b = result.summary.get("B")
+    measured = isinstance(b, (float, np.floating)) and np.isfinite(b)
+    return f"DEM-LBM beta={beta:.3g}" + (f", B={b:.3f}" if measured else "")
+
+
 def draw_comparison(cv: Result, coupled: dict, out_dir: Path) -> list[Path]:
     """The side-by-side figures; returns their paths."""
     out_dir = Path(out_dir)
@@ -126,7 +135,7 @@ def draw_comparison(cv: Result, coupled: dict, out_dir: Path) -> list[Path]:
     ax_u.plot(100 * cv.timeseries["axial_strain"], cv_pore_pressure(cv), "k--",
               label="DEM-CV equivalent, sigma_c - sigma'_xx")
     for beta, result in coupled.items():
-        label = f"DEM-LBM beta={beta:.3g}"
+        label = coupled_label(beta, result)
         draw_stress_path(ax_path, result, label)
         draw_stress_ratio(ax_ratio, result, label)
         ts = result.timeseries
@@ -140,7 +149,7 @@ def draw_comparison(cv: Result, coupled: dict, out_dir: Path) -> list[Path]:
     paths = [out_dir / "compare_stress_paths.png"]
     fig.savefig(paths[0], dpi=120)
     plt.close(fig)
-    runs = {"DEM-CV": cv, **{f"DEM-LBM beta={b:.3g}": r for b, r in coupled.items()}}
+    runs = {"DEM-CV": cv, **{coupled_label(b, r): r for b, r in coupled.items()}}
     snaps = {name: r.snapshots[-1] for name, r in runs.items() if r.snapshots}
     if snaps:
         fig, axes = plt.subplots(3, len(snaps), figsize=(5.5 * len(snaps), 15), squeeze=False)

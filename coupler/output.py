@@ -331,7 +331,8 @@ def _attr(value):
 
 @dataclasses.dataclass(frozen=True)
 class Result:
-    """A result file read back: root attributes, time series, final particles, snapshots."""
+    """A result file read back: root attributes, time series, final particles, snapshots,
+    fluid fields and the summary of a finished run (empty before it finishes)."""
 
     attrs: dict
     timeseries: dict[str, np.ndarray]
@@ -339,6 +340,7 @@ class Result:
     walls: np.ndarray
     snapshots: list[dict]
     fluid: list[dict]
+    summary: dict = dataclasses.field(default_factory=dict)
 
 
 def read_result(path: Path) -> Result:
@@ -356,5 +358,6 @@ def read_result(path: Path) -> Result:
             snapshots.append(snap)
         fluid = [{**{k: ds[...] for k, ds in h5["fluid"][name].items()},
                   **dict(h5["fluid"][name].attrs)} for name in sorted(h5.get("fluid", {}))]
+        summary = dict(h5["summary"].attrs) if "summary" in h5 else {}
     return Result(attrs=attrs, timeseries=series, particles=particles, walls=walls,
-                  snapshots=snapshots, fluid=fluid)
+                  snapshots=snapshots, fluid=fluid, summary=summary)
