@@ -7,8 +7,9 @@ from the specimen now in the output directory, and with the configuration of now
 checkpoint, :func:`coupler.undrained.continuable`), then draws side by side: the stress
 paths with a marker every 0.5 % strain (Figs. 5a, 6), the stress ratio (Figs. 5b, 7),
 the pore pressure (Fig. 10; with DEM-CV's equivalent pore pressure, :func:`cv_pore_pressure`,
-which the paper does not draw), and, at the last snapshot, the particle velocity
-fluctuations (Fig. 8) and particle stresses (Fig. 9) with the computed shear bands.
+which the paper does not draw), and, at the last snapshot, the particle velocities
+(Fig. 8), their non-affine part and the particle stresses (Fig. 9) with the computed shear
+bands.
 It also reports the largest difference in q between DEM-LBM and DEM-CV below 4 %
 strain, normalised by DEM-CV's q there (the comparison of the paper's Fig. 5).
 """

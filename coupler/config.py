@@ -411,6 +411,9 @@ class CouplingConfig:
                     "every compressibility must be positive",
                 )
         _positive(s, self, "bvalue_stress_increment_rel", "mach_limit", "bvalue_max_time")
+        if self.mach_limit > 1.0:
+            _fail(s, "mach_limit", self.mach_limit,
+                  "must not exceed 1 (the lattice's speed of sound; 0.1-0.3 is usual)")
         if self.control_steps < 1:
             _fail(s, "control_steps", self.control_steps, "must be a positive integer")
         if not (self.loading_ramp_crossings >= 0.0 and math.isfinite(self.loading_ramp_crossings)):

@@ -25,7 +25,7 @@ import numpy as np
 
 from coupler.checkpoint import read_checkpoint, restore_platens, write_checkpoint
 from coupler.config import Config, ConfigError
-from coupler.coupling import CoupledStepper, TimeStepPlan
+from coupler.coupling import LAST_STEP_ARRAYS, CoupledStepper, TimeStepPlan
 from coupler.fluid import (
     check_parameters,
     fluid_normal_forces,
@@ -120,8 +120,7 @@ class CoupledRun:
         last step's particle positions and forces (the seepage stress of the next sample)."""
         progress = {**progress, "lattice_shape": list(self.lattice_shape),
                     "lattice_origin": list(self.lattice_origin), "fluid_mass0_lu": self.mass0}
-        arrays = {"last_positions": self.stepper.last_positions,
-                  "last_forces": self.stepper.last_forces}
+        arrays = {name: getattr(self.stepper, name) for name in LAST_STEP_ARRAYS}
         write_checkpoint(directory, self.dem.lmp, self.solver, self.dem.platens, progress,
                          arrays)
 
@@ -189,8 +188,8 @@ def open_coupled_run(config: Config, log_path: Path, *, compressibility: float |
             restore_platens(dem.platens, platen_attrs)
         stepper = CoupledStepper(dem.lmp, solver, plan)
         if lattice_state is not None:
-            stepper.last_positions = progress["arrays"]["last_positions"]
-            stepper.last_forces = progress["arrays"]["last_forces"]
+            for name in LAST_STEP_ARRAYS:   # older checkpoints: no velocities, radii
+                setattr(stepper, name, progress["arrays"].get(name))
         run = CoupledRun(config=config, dem=dem, units=units, plan=plan, solver=solver,
                          stepper=stepper, initial_pore_pressure=u0, lattice_shape=shape,
                          lattice_origin=origin)

@@ -89,6 +89,11 @@ class StepTimer:
         return self.steps / self.total if self.steps and self.total > 0.0 else None
 
 
+#: the :class:`CoupledStepper` arrays of the last step that a checkpoint keeps (what the
+#: first sample after a restart reads: the seepage stress, the Reynolds number)
+LAST_STEP_ARRAYS = ("last_positions", "last_forces", "last_velocities", "last_radii")
+
+
 class CoupledStepper:
     """Advance LIGGGHTS and the lattice together, one LBM step at a time.
 
@@ -119,8 +124,7 @@ class CoupledStepper:
         ``last_positions``."""
         self.last_velocities = self.last_radii = None
         """(N, 3) velocities (m/s) and (N,) radii (m) of the particles the last step mapped,
-        in the order of ``last_positions`` (not kept by a checkpoint: a sample follows a
-        step)."""
+        in the order of ``last_positions`` (the Reynolds number of the next sample)."""
 
     def step(self, platen_state, control=None, advance=None) -> None:
         """One LBM step and its DEM substeps.

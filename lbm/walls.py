@@ -469,8 +469,8 @@ def refill_cell(f, eps, z, y, x, ys, xs, ux, uy, rho_pore):
     followed within 20 steps came from the particles' lattice fluid next to the platen,
     emptied by the moving-wall term before :func:`wall_normal_velocities` (docs/status.md).
     Returns the mass added: the density of the populations as stored (in fp32 the rounded
-    ones; booking the density asked for instead moved the fluid mass by up to 7e-8 per
-    refill).
+    ones; booking the density asked for instead moved the fluid mass by up to 4e-9 per
+    cell, 1.7e-12 of the fluid for a move that refilled 600 cells).
     """
     rho = cell_density(f, z, ys, xs)
     if rho_pore == rho_pore:

@@ -109,3 +109,7 @@ def check_kill_and_restart(base, tmp_path, ranks: int) -> None:
             assert sorted(res[group]) == sorted(ref[group]), group
         np.testing.assert_allclose(res["timeseries"]["seepage_q"][...],
                                    ref["timeseries"]["seepage_q"][...], rtol=3e-3, atol=0.0)
+        # the Reynolds number of the first sample after the checkpoint too (its velocities
+        # are the checkpoint's; 0 there had the checkpoint not kept them)
+        np.testing.assert_allclose(res["timeseries"]["reynolds_particle"][...],
+                                   ref["timeseries"]["reynolds_particle"][...], rtol=3e-3)

@@ -4,6 +4,8 @@ figures and the VTK output."""
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -100,7 +102,8 @@ def test_figures_and_vtk_files_are_written(sheared_cv):
     names = {p.split("/")[-1] for p in summary["figures"]}
     for stem in ("stress_path", "stress_ratio", "velocity", "velocity_fluctuations",
                  "particle_stress"):
-        assert any(stem in name for name in names), stem
+        assert any(re.fullmatch(rf"biaxial_cv_{stem}(_[\d.]+pct)?\.png", name)
+                   for name in names), stem
     vtk = sorted((config.run.path / "vtk_cv").glob("*.vtk"))
     assert len(vtk) == len(config.biaxial.snapshot_strains)
     assert vtk[0].read_text().startswith("# vtk DataFile Version 3.0")

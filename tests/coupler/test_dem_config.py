@@ -43,6 +43,7 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
         ({"fluid": {"grid_offset": [1.0, 0.0]}}, "[fluid] grid_offset = [1.0, 0.0]: must be two"),
         ({"fluid": {"grid_offset": [0.5]}}, "[fluid] grid_offset"),
         ({"coupling": {"remap_distance": 0.5}}, "[coupling] remap_distance = 0.5: must be in"),
+        ({"coupling": {"mach_limit": 1.5}}, "[coupling] mach_limit = 1.5: must not exceed 1"),
         ({"coupling": {"remap_distance": -1e-3}}, "[coupling] remap_distance"),
         ({"coupling": {"loading_ramp_crossings": -1.0}},
          "[coupling] loading_ramp_crossings = -1.0: must be 0"),
