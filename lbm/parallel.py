@@ -175,7 +175,10 @@ class ParallelFluid(PlatenMotion):
     walls : True, False, "xy" or "y"
         As in :class:`lbm.solver.FluidSolver` (see "Platens" in the module docstring).
     check_every : int
-        Steps between global instability checks (each is one small ``Allreduce``).
+        Steps between global instability checks (each is one small ``Allreduce``). A check
+        reads the counts of its own step: a NaN, which stays, is caught at the next check,
+        a speed over the limit in a step between two checks is not (the default, 1, checks
+        every step).
     scheme : "pull" or "aa"
         Population storage, as in :class:`lbm.solver.FluidSolver` (whose default is "aa";
         here "pull", which takes any blocks); "aa" (in place) needs a decomposition along y
