@@ -202,13 +202,15 @@ MIN_RADIUS_CELLS = 1.0
 
 
 def check_radii(radii_cells):
-    """ValueError unless every radius (cells) is finite and at least
+    """ValueError unless every radius (cells) is finite, positive and at least
     :data:`MIN_RADIUS_CELLS`."""
     radii = np.asarray(radii_cells, dtype=np.float64)
     if radii.size == 0:
         return
     if not np.isfinite(radii).all():
         raise ValueError("particle radii must be finite")
+    if radii.min() <= 0.0:
+        raise ValueError("particle radii must be positive")
     if radii.min() < MIN_RADIUS_CELLS:
         raise ValueError(
             f"a sphere of radius {radii.min():.3g} cells is below the {MIN_RADIUS_CELLS:g} "

@@ -100,8 +100,6 @@ def particles_to_lu(units, origin, positions, velocities, omegas, radii, shape, 
     rad = np.asarray(radii, dtype=np.float64).reshape(n)
     if not (np.isfinite(pos).all() and np.isfinite(vel).all() and np.isfinite(om).all()):
         raise ValueError("particle positions, velocities and omegas must be finite")
-    if n and not (rad > 0).all():
-        raise ValueError("particle radii must be positive")
     rad_lu = units.length_to_lu(rad)
     check_radii(rad_lu)
     check_periodic_reach(rad_lu, {a: length for a, length in zip("xy", shape[:2], strict=True)

@@ -201,8 +201,9 @@ def test_spheres_below_one_cell_or_of_infinite_radius_are_refused():
     s = FluidSolver((16, 16, 16), UNITS)
     with pytest.raises(ValueError, match="below the 1 cell"):
         s.set_particles(*at_rest, np.array([0.9 * DX]))
-    with pytest.raises(ValueError, match="finite"):
-        s.set_particles(*at_rest, np.array([np.inf]))
+    for radius, message in ((np.inf, "finite"), (np.nan, "finite"), (-DX, "positive")):
+        with pytest.raises(ValueError, match=message):
+            s.set_particles(*at_rest, np.array([radius]))
     s.set_particles(*at_rest, np.array([1.0 * DX]))
 
 
